@@ -1,0 +1,310 @@
+"""Load, merge and validate the YAML configuration of ``config/``.
+
+The resolved configuration is one plain dict::
+
+    world, terrain, team, agents, allocator, trust, models, experiment
+
+``load_config(team=..., model=..., overrides=...)`` reads the defaults, the team
+file (which names its terrain), every ``models/<name>.yaml`` and then a user's
+override file, deep-merged, and validates the result. Every problem raises
+``ConfigError`` with one line naming the file, the key, the value and what is
+allowed, e.g. ``config: team.humans must be an integer >= 0 (got -2)``.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+TEAMS_DIR = "teams"
+TERRAINS_DIR = "terrains"
+MODELS_DIR = "models"
+SECTION_FILES = ("world.yaml", "agents.yaml", "allocator.yaml", "trust.yaml", "experiments/paper.yaml")
+
+MODEL_NAMES: tuple[str, ...] = ("notrust", "monir", "xu_dudek", "guo_yang", "ali_et_al", "guo_et_al", "ect")
+POLICIES: tuple[str, ...] = ("nearest_unclaimed", "trust_weighted")
+
+
+class ConfigError(ValueError):
+    """A configuration problem, phrased for the user in one line."""
+
+
+def config_dir() -> Path:
+    """The directory holding the default YAML files.
+
+    ``MHMR_CONFIG_DIR`` wins; otherwise the first ``config/`` beside a parent of
+    this file (a source checkout or a symlink install) that has ``world.yaml``.
+    """
+    env = os.environ.get("MHMR_CONFIG_DIR")
+    if env:
+        path = Path(env)
+        if not (path / "world.yaml").is_file():
+            raise ConfigError(f"MHMR_CONFIG_DIR={env} has no world.yaml")
+        return path
+    for parent in Path(__file__).resolve().parents:
+        candidate = parent / "config"
+        if (candidate / "world.yaml").is_file():
+            return candidate
+    raise ConfigError("cannot find the config/ directory; set MHMR_CONFIG_DIR")
+
+
+def read_yaml(path: Path | str, what: str = "config") -> dict:
+    """Read one YAML mapping, turning every failure into a ConfigError."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{what}: file {path} does not exist") from None
+    except OSError as exc:
+        raise ConfigError(f"{what}: cannot read {path} ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{what}: {path}{where} is not valid YAML") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{what}: {path} must hold a mapping at top level (got {type(data).__name__})")
+    return data
+
+
+def deep_merge(base: dict, override: dict, path: str = "") -> dict:
+    """A copy of ``base`` with ``override`` merged in (mappings recursively)."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value, f"{path}{key}.")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def available(directory: str, root: Path | None = None) -> list[str]:
+    root = root or config_dir()
+    return sorted(p.stem for p in (root / directory).glob("*.yaml"))
+
+
+def load_defaults(root: Path | None = None) -> dict:
+    """Every section file plus every model file, merged, not yet team-specific."""
+    root = root or config_dir()
+    cfg: dict = {}
+    for name in SECTION_FILES:
+        cfg = deep_merge(cfg, read_yaml(root / name))
+    models: dict = {}
+    for path in sorted((root / MODELS_DIR).glob("*.yaml")):
+        data = read_yaml(path)
+        models.update(data)
+    cfg["models"] = models
+    return cfg
+
+
+def load_config(team: str | None = None, model: str | None = None,
+                overrides: dict | str | Path | None = None, root: Path | None = None) -> dict:
+    """The resolved, validated configuration for one team and model.
+
+    ``team`` and ``model`` default to what the (overridden) config names;
+    ``overrides`` is a dict or a YAML file path merged last.
+    """
+    root = root or config_dir()
+    cfg = load_defaults(root)
+    user: dict = {}
+    if isinstance(overrides, (str, Path)):
+        user = read_yaml(overrides, what="--config")
+    elif overrides:
+        user = overrides
+    unknown = sorted(set(user) - set(SCHEMA) - {"team", "terrain", "models"})
+    if unknown:
+        raise ConfigError(f"config: unknown section '{unknown[0]}' (allowed: {', '.join(sorted(set(SCHEMA) | {'team', 'terrain', 'models'}))})")
+    team_name = team or (user.get("team") or {}).get("name") or "2h2r"
+    teams = available(TEAMS_DIR, root)
+    if team_name not in teams:
+        raise ConfigError(f"team: unknown team '{team_name}' (allowed: {', '.join(teams)})")
+    cfg = deep_merge(cfg, read_yaml(root / TEAMS_DIR / f"{team_name}.yaml"))
+    terrain_name = (user.get("team") or {}).get("terrain") or (user.get("terrain") or {}).get("name") or cfg["team"]["terrain"]
+    terrains = available(TERRAINS_DIR, root)
+    if terrain_name not in terrains:
+        raise ConfigError(f"team.terrain: unknown terrain '{terrain_name}' (allowed: {', '.join(terrains)})")
+    cfg = deep_merge(cfg, read_yaml(root / TERRAINS_DIR / f"{terrain_name}.yaml"))
+    cfg = deep_merge(cfg, user)
+    cfg["team"]["terrain"] = terrain_name
+    cfg["terrain"]["name"] = terrain_name
+    if model is not None:
+        cfg["trust"]["model"] = model
+    validate(cfg)
+    return cfg
+
+
+# --------------------------------------------------------------------------- validation
+
+Check = Callable[[Any], str | None]
+
+
+def _number(lo: float | None = None, hi: float | None = None, lo_open: bool = False, integer: bool = False) -> Check:
+    kind = "an integer" if integer else "a number"
+    parts = []
+    if lo is not None:
+        parts.append(f"{'>' if lo_open else '>='} {lo:g}")
+    if hi is not None:
+        parts.append(f"<= {hi:g}")
+    want = f"{kind}{' ' + ' and '.join(parts) if parts else ''}"
+
+    def check(value: Any) -> str | None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return want
+        if integer and not isinstance(value, int):
+            return want
+        if isinstance(value, float) and not math.isfinite(value):
+            return want
+        if lo is not None and (value <= lo if lo_open else value < lo):
+            return want
+        if hi is not None and value > hi:
+            return want
+        return None
+
+    return check
+
+
+def _choice(*allowed: str) -> Check:
+    def check(value: Any) -> str | None:
+        return None if value in allowed else f"one of {', '.join(allowed)}"
+    return check
+
+
+def _boolean(value: Any) -> str | None:
+    return None if isinstance(value, bool) else "true or false"
+
+
+def _string(value: Any) -> str | None:
+    return None if isinstance(value, str) and value else "a non-empty string"
+
+
+def _ascending(lo: float | None = None, hi: float | None = None) -> Check:
+    item = _number(lo, hi)
+
+    def check(value: Any) -> str | None:
+        if not isinstance(value, list) or not value or any(item(v) for v in value):
+            return f"a non-empty list of numbers{'' if lo is None else f' in [{lo:g}, {hi:g}]'}"
+        if any(b <= a for a, b in zip(value, value[1:])):
+            return "a strictly ascending list"
+        return None
+
+    return check
+
+
+def _names_of(allowed: tuple[str, ...]) -> Check:
+    def check(value: Any) -> str | None:
+        if not isinstance(value, list) or not value or any(v not in allowed for v in value):
+            return f"a non-empty list of {', '.join(allowed)}"
+        return None
+    return check
+
+
+PROB = _number(0.0, 1.0)
+POS = _number(0.0, lo_open=True)
+NONNEG = _number(0.0)
+SKILLS = {a: PROB for a in ("survivor", "hazard", "resource")}
+KIND = {"speed_mps": POS, "sensing_range_m": NONNEG, "skills": SKILLS}
+
+SCHEMA: dict[str, Any] = {
+    "world": {
+        "map_size_m": POS, "grid_resolution_m": POS, "max_steps": _number(1, integer=True),
+        "step_duration_s": POS, "poi_count": _number(1, 1000, integer=True), "task_radius_m": POS,
+        "collision_radius_m": NONNEG, "performance_noise_sd": NONNEG, "success_threshold": PROB,
+        "base_difficulty": PROB, "difficulty_per_complexity": PROB, "start_spread_m": NONNEG,
+        "poi_min_separation_m": NONNEG, "skill_learning": _choice("auto", "on", "off"),
+        "skill_increment": PROB, "cross_learning_rate": PROB, "skill_jitter_sd": NONNEG,
+        "kinds": {"human": KIND, "uav": KIND, "ugv": KIND},
+    },
+    "terrain": {
+        "name": _string, "ground_speed_factor": _number(0.0, 10.0, lo_open=True), "task_difficulty": _number(-1.0, 1.0),
+        "obstacle_fraction": _number(0.0, 0.9), "obstacle_min_side_m": ("optional", _number(1, integer=True)),
+        "obstacle_max_side_m": ("optional", _number(1, integer=True)),
+    },
+    "team": {"name": _string, "humans": _number(0, 1000, integer=True), "robots": _number(0, 1000, integer=True),
+             "terrain": _string},
+    "agents": {
+        "alpha": PROB, "gamma": PROB, "epsilon": PROB, "carry_q": _boolean, "initial_q": _number(),
+        "distance_buckets_m": _ascending(0.0, 1e6), "trust_buckets": _ascending(0.0, 1.0),
+        "skill_match_buckets": _ascending(-1.0, 1.0),
+        "rewards": {k: _number() for k in ("success_per_complexity", "failure", "move", "wasted_move",
+                                           "invalid_perform", "wait", "refused")},
+    },
+    "allocator": {"policy": _choice(*POLICIES), "refusal_cooldown_steps": _number(0, integer=True),
+                  "failure_cooldown_steps": _number(0, integer=True), "min_travel_time_s": POS},
+    "trust": {"model": _choice(*MODEL_NAMES), "gate": _choice("default", "all"), "gate_threshold": PROB},
+    "experiment": {"models": _names_of(MODEL_NAMES), "teams": ("teams", None), "runs": _number(1, 100000, integer=True),
+                   "seed": _number(0, 2**32 - 1, integer=True), "baseline": _choice(*MODEL_NAMES),
+                   "confidence": _number(0.5, 1.0, lo_open=False)},
+}
+
+
+def _fmt(value: Any) -> str:
+    return repr(value) if isinstance(value, str) else yaml.safe_dump(value, default_flow_style=True).strip().rstrip(".").strip() if isinstance(value, (list, dict)) else str(value)
+
+
+def _validate_node(node: Any, schema: dict, path: str) -> None:
+    if not isinstance(node, dict):
+        raise ConfigError(f"config: {path.rstrip('.')} must be a mapping (got {_fmt(node)})")
+    unknown = sorted(set(node) - set(schema))
+    if unknown:
+        raise ConfigError(f"config: unknown key {path}{unknown[0]} (allowed: {', '.join(sorted(schema))})")
+    for key, rule in schema.items():
+        optional = isinstance(rule, tuple) and rule[0] == "optional"
+        if optional:
+            rule = rule[1]
+        if key not in node:
+            if optional:
+                continue
+            raise ConfigError(f"config: missing key {path}{key}")
+        value = node[key]
+        if isinstance(rule, dict):
+            _validate_node(value, rule, f"{path}{key}.")
+        elif isinstance(rule, tuple) and rule[0] == "teams":
+            continue  # checked against the teams directory in validate()
+        else:
+            want = rule(value)
+            if want:
+                raise ConfigError(f"config: {path}{key} must be {want} (got {_fmt(value)})")
+
+
+def validate(cfg: dict, root: Path | None = None) -> None:
+    """Raise ConfigError on the first problem; model parameters are checked by
+    the trust server's registry, which knows each model's parameters."""
+    for section, schema in SCHEMA.items():
+        if section not in cfg:
+            raise ConfigError(f"config: missing section {section}")
+        _validate_node(cfg[section], schema, f"{section}.")
+    teams = available(TEAMS_DIR, root)
+    exp_teams = cfg["experiment"]["teams"]
+    if not isinstance(exp_teams, list) or not exp_teams or any(t not in teams for t in exp_teams):
+        raise ConfigError(f"config: experiment.teams must be a non-empty list of {', '.join(teams)} (got {_fmt(exp_teams)})")
+    if cfg["team"]["humans"] + cfg["team"]["robots"] < 1:
+        raise ConfigError("config: team must have at least one agent (humans + robots >= 1)")
+    terrain = cfg["terrain"]
+    if terrain["obstacle_fraction"] > 0:
+        for key in ("obstacle_min_side_m", "obstacle_max_side_m"):
+            if key not in terrain:
+                raise ConfigError(f"config: missing key terrain.{key} (needed when obstacle_fraction > 0)")
+        if terrain["obstacle_min_side_m"] > terrain["obstacle_max_side_m"]:
+            raise ConfigError("config: terrain.obstacle_min_side_m must be <= terrain.obstacle_max_side_m")
+    if not isinstance(cfg.get("models"), dict):
+        raise ConfigError("config: models must be a mapping of model name -> parameters")
+    unknown_models = sorted(set(cfg["models"]) - set(MODEL_NAMES))
+    if unknown_models:
+        raise ConfigError(f"config: unknown model section models.{unknown_models[0]} (allowed: {', '.join(MODEL_NAMES)})")
+
+
+def skill_learning_enabled(cfg: dict) -> bool:
+    """SPEC section 3: ``auto`` means on only under ECT, as in the paper."""
+    mode = cfg["world"]["skill_learning"]
+    return mode == "on" or (mode == "auto" and cfg["trust"]["model"] == "ect")
+
+
+def dump(cfg: dict) -> str:
+    return yaml.safe_dump(cfg, sort_keys=True, default_flow_style=False)

@@ -1,0 +1,32 @@
+"""Randomness as a pure function of (seed, run, stream, step) (SPEC section 2).
+
+No component keeps a generator across steps: each draw site asks for the
+generator of its own (seed, run, stream, step) and draws in a fixed order. So
+the numbers an agent sees never depend on message arrival order, which is what
+makes the ROS mode reproduce the batch engine exactly.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: Stream ids. Agents use ``AGENT_STREAM_BASE + agent index``.
+WORLD_STREAM = 0
+TRUST_STREAM = 1
+ALLOCATOR_STREAM = 2
+SETUP_STREAM = 3          # episode set-up: POIs, obstacles, skill jitter, start poses
+AGENT_STREAM_BASE = 1000
+
+#: ``step`` value used for draws that belong to the episode as a whole.
+EPISODE_STEP = 2**31 - 1
+
+
+def generator(seed: int, run: int, stream: int, step: int) -> np.random.Generator:
+    """A fresh PCG64 generator for exactly this (seed, run, stream, step)."""
+    for name, value in (("seed", seed), ("run", run), ("stream", stream), ("step", step)):
+        if int(value) != value or value < 0:
+            raise ValueError(f"rng {name} must be a non-negative integer (got {value!r})")
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), int(run), int(stream), int(step)])))
+
+
+def agent_stream(agent_index: int) -> int:
+    return AGENT_STREAM_BASE + int(agent_index)
