@@ -17,14 +17,16 @@ SETUP_STREAM = 3          # episode set-up: POIs, obstacles, skill jitter, start
 AGENT_STREAM_BASE = 1000
 
 #: ``step`` value used for draws that belong to the episode as a whole.
-EPISODE_STEP = 2**31 - 1
+EPISODE_STEP = 2**32 - 1
 
 
 def generator(seed: int, run: int, stream: int, step: int) -> np.random.Generator:
     """A fresh PCG64 generator for exactly this (seed, run, stream, step)."""
     for name, value in (("seed", seed), ("run", run), ("stream", stream), ("step", step)):
-        if int(value) != value or value < 0:
-            raise ValueError(f"rng {name} must be a non-negative integer (got {value!r})")
+        # SeedSequence splits big integers into 32-bit words, so keys >= 2**32
+        # could alias other key tuples: keep each key to one word
+        if int(value) != value or not 0 <= value < 2**32:
+            raise ValueError(f"rng {name} must be an integer in [0, 2**32) (got {value!r})")
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), int(run), int(stream), int(step)])))
 
 

@@ -1,0 +1,41 @@
+"""Team composition from config (SPEC section 3): who is in the team.
+
+Shared by the world, the trust server and the allocator, so every process
+derives the same agent indices and names from the same config.
+"""
+from __future__ import annotations
+
+from .protocol import ATTRIBUTES, AgentSpec
+
+
+def build_team(cfg: dict) -> tuple[AgentSpec, ...]:
+    """Humans first (human_1..H), then robots alternating UAV, UGV, UAV, ...
+
+    Robot i (0-based among robots) is supervised by human i mod H (SPEC 6).
+    """
+    kinds = cfg["world"]["kinds"]
+    humans, robots = cfg["team"]["humans"], cfg["team"]["robots"]
+    specs = []
+    for i in range(humans):
+        k = kinds["human"]
+        specs.append(AgentSpec(i, f"human_{i + 1}", "human", float(k["speed_mps"]), float(k["sensing_range_m"])))
+    counts = {"uav": 0, "ugv": 0}
+    for j in range(robots):
+        kind = "uav" if j % 2 == 0 else "ugv"
+        counts[kind] += 1
+        k = kinds[kind]
+        specs.append(AgentSpec(humans + j, f"{kind}_{counts[kind]}", kind, float(k["speed_mps"]),
+                               float(k["sensing_range_m"]), supervisor=(j % humans) if humans else -1))
+    return tuple(specs)
+
+
+def base_skills(cfg: dict, spec: AgentSpec) -> tuple[float, float, float]:
+    """The nominal skill profile of the agent's kind, in ATTRIBUTES order."""
+    profile = cfg["world"]["kinds"][spec.kind]["skills"]
+    return tuple(float(profile[a]) for a in ATTRIBUTES)  # type: ignore[return-value]
+
+
+def task_difficulty(cfg: dict, complexity: int) -> float:
+    """d = 0.5 + 0.1 (complexity - 1) + terrain difficulty (SPEC section 3)."""
+    w = cfg["world"]
+    return w["base_difficulty"] + w["difficulty_per_complexity"] * (complexity - 1) + cfg["terrain"]["task_difficulty"]

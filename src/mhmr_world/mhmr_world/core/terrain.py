@@ -1,0 +1,104 @@
+"""Obstacles on the 1 m grid and ground path planning (SPEC section 3).
+
+The obstacle-dense terrain covers ~15% of the grid with random rectangles.
+Ground agents plan on the grid with 8-connected moves that never cut an
+obstacle's corner; UAVs fly straight. Because every ground agent heads for one
+of a handful of POIs, we run one Dijkstra per POI (scipy's C implementation)
+at episode start and keep its predecessor tree: the next cell toward a POI is a
+table lookup, so re-planning after a retarget costs nothing.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+_SQRT2 = math.sqrt(2.0)
+# (dy, dx, cost) of the 8 neighbours
+_MOVES = ((-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0),
+          (-1, -1, _SQRT2), (-1, 1, _SQRT2), (1, -1, _SQRT2), (1, 1, _SQRT2))
+
+
+def make_obstacles(rng: np.random.Generator, cells: int, fraction: float, min_side: int, max_side: int,
+                   keep_free: tuple[int, int, int, int]) -> np.ndarray:
+    """A boolean grid ``[row=y, col=x]``, True where blocked.
+
+    Rectangles are dropped until ``fraction`` of the cells is covered. The
+    ``keep_free`` box (x0, y0, x1, y1 in cells, inclusive-exclusive) stays clear
+    (the agents' start area), and free pockets unreachable from it are filled,
+    so every free cell, hence every POI, is reachable by ground agents.
+    """
+    grid = np.zeros((cells, cells), dtype=bool)
+    if fraction <= 0.0:
+        return grid
+    x0, y0, x1, y1 = keep_free
+    target = fraction * cells * cells
+    # each rectangle is drawn whole (4 numbers) so the sequence is reproducible
+    for _ in range(100 * cells):
+        if grid.sum() >= target:
+            break
+        w, h = (int(v) for v in rng.integers(min_side, max_side + 1, size=2))
+        cx, cy = (int(v) for v in rng.integers(0, cells, size=2))
+        grid[cy:cy + h, cx:cx + w] = True
+        grid[y0:y1, x0:x1] = False
+    labels, _ = ndimage.label(~grid)  # 4-connectivity: what 8-moves without corner cutting can reach
+    keep = labels[(y0 + y1) // 2, (x0 + x1) // 2]
+    grid |= labels != keep
+    return grid
+
+
+def cell_of(x: float, y: float, resolution: float, cells: int) -> tuple[int, int]:
+    """(row, col) of the cell holding point (x, y), clamped to the map."""
+    col = min(max(int(x / resolution), 0), cells - 1)
+    row = min(max(int(y / resolution), 0), cells - 1)
+    return row, col
+
+
+class GridPlanner:
+    """Shortest 8-connected grid paths from any free cell to each goal cell."""
+
+    def __init__(self, blocked: np.ndarray, resolution: float, goals: dict[int, tuple[float, float]]):
+        self.blocked = blocked
+        self.resolution = resolution
+        self.cells = blocked.shape[0]
+        self.goal_ids = list(goals)
+        free = ~blocked
+        n = self.cells
+        rows, cols, costs = [], [], []
+        idx = np.arange(n * n).reshape(n, n)
+        for dy, dx, cost in _MOVES:
+            src = free.copy()
+            # a move is allowed when both ends are free and, if diagonal, both
+            # orthogonal cells it brushes past are free (no corner cutting)
+            ok = np.zeros_like(free)
+            ys = slice(max(0, -dy), n - max(0, dy))
+            xs = slice(max(0, -dx), n - max(0, dx))
+            yd = slice(max(0, dy), n - max(0, -dy))
+            xd = slice(max(0, dx), n - max(0, -dx))
+            ok[ys, xs] = src[ys, xs] & free[yd, xd]
+            if dy and dx:
+                ok[ys, xs] &= free[yd, xs] & free[ys, xd]
+            rows.append(idx[ok])
+            cols.append(idx[ok] + dy * n + dx)
+            costs.append(np.full(int(ok.sum()), cost))
+        graph = coo_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))), shape=(n * n, n * n)).tocsr()
+        goal_cells = [self._index(*cell_of(x, y, resolution, n)) for x, y in goals.values()]
+        # the graph is symmetric, so a tree rooted at the goal gives every cell its next step toward it
+        _, self._pred = dijkstra(graph, directed=True, indices=goal_cells, return_predecessors=True)
+        self._row_of_goal = {gid: i for i, gid in enumerate(self.goal_ids)}
+
+    def _index(self, row: int, col: int) -> int:
+        return row * self.cells + col
+
+    def next_waypoint(self, goal_id: int, x: float, y: float) -> tuple[float, float] | None:
+        """Centre of the next cell toward the goal, or None when already in its cell."""
+        row, col = cell_of(x, y, self.resolution, self.cells)
+        here = self._index(row, col)
+        nxt = int(self._pred[self._row_of_goal[goal_id], here])
+        if nxt < 0:
+            return None
+        r, c = divmod(nxt, self.cells)
+        return ((c + 0.5) * self.resolution, (r + 0.5) * self.resolution)

@@ -1,0 +1,278 @@
+"""The search-and-rescue world (SPEC section 3): map, POIs, agents, steps.
+
+``World`` owns the truth: positions, true skills, POI status, collisions and
+the metric counters. It is stepped by ``apply(actions)``; everything random is
+drawn from ``mhmr_common.rng.generator`` keyed by (seed, run, stream, step).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Sequence
+
+import numpy as np
+
+from mhmr_common import rng as rngs
+from mhmr_common.config import ConfigError, skill_learning_enabled
+from mhmr_common.protocol import ATTRIBUTES, ActionKind, AgentAction, AgentState, Event, Poi, TaskOutcome, WorldSnapshot
+from mhmr_common.team import base_skills, build_team, task_difficulty
+
+from .metrics import EpisodeCounters
+from .terrain import GridPlanner, cell_of, make_obstacles
+
+# set-up draws, each from its own generator so adding one never shifts another
+_SETUP_OBSTACLES, _SETUP_POIS, _SETUP_STARTS, _SETUP_SKILLS = range(4)
+
+
+class World:
+    """One episode of the world. Create a new one per run."""
+
+    def __init__(self, cfg: dict, seed: int, run: int):
+        self.cfg = cfg
+        self.seed, self.run = int(seed), int(run)
+        w, t = cfg["world"], cfg["terrain"]
+        self.map_size = float(w["map_size_m"])
+        self.resolution = float(w["grid_resolution_m"])
+        self.cells = int(round(self.map_size / self.resolution))
+        self.max_steps = int(w["max_steps"])
+        self.step_duration_s = float(w["step_duration_s"])
+        self.task_radius = float(w["task_radius_m"])
+        self.collision_radius = float(w["collision_radius_m"])
+        self.noise_sd = float(w["performance_noise_sd"])
+        self.success_threshold = float(w["success_threshold"])
+        self.skill_learning = skill_learning_enabled(cfg)
+        self.specs = build_team(cfg)
+        n = len(self.specs)
+        self._speed = np.array([s.speed_mps * (1.0 if s.layer == "air" else t["ground_speed_factor"])
+                                for s in self.specs]) * float(w["step_duration_s"])
+        self._ground = np.array([s.layer == "ground" for s in self.specs])
+
+        # --- set-up: obstacles, POIs, start poses, skills
+        spread = float(w["start_spread_m"])
+        lo = int((self.map_size - spread) / 2 / self.resolution)
+        hi = max(lo + 1, int(math.ceil((self.map_size + spread) / 2 / self.resolution)))
+        self.obstacles = make_obstacles(self._setup_rng(_SETUP_OBSTACLES), self.cells, float(t["obstacle_fraction"]),
+                                        int(t.get("obstacle_min_side_m", 1)), int(t.get("obstacle_max_side_m", 1)),
+                                        (lo, lo, hi, hi))
+        self.pois: list[Poi] = self._place_pois()
+        self.pos = self._start_positions(lo * self.resolution, hi * self.resolution)
+        jitter = self._setup_rng(_SETUP_SKILLS).normal(0.0, float(w["skill_jitter_sd"]), size=(n, len(ATTRIBUTES)))
+        self.skills = np.clip(np.array([base_skills(cfg, s) for s in self.specs]) + jitter, 0.0, 1.0)
+        self.planner = (GridPlanner(self.obstacles, self.resolution, {p.id: (p.x, p.y) for p in self.pois})
+                        if self.obstacles.any() else None)
+
+        # --- dynamic state
+        self.step = 0
+        self.target = np.full(n, -1)
+        self.performing = np.full(n, -1)
+        self.busy = np.zeros(n, dtype=int)
+        self.lost = np.zeros(n, dtype=bool)
+        self.last_event = [Event.NONE] * n
+        self.last_event_poi = [-1] * n
+        self.distance = np.zeros(n)
+        self.counters = EpisodeCounters(n_agents=n, pois=self.pois)
+        self._overlapping: set[tuple[int, int]] = set()
+        self._assigned_step = np.zeros(n, dtype=int)
+        self.trajectory: list[np.ndarray] = [self.pos.copy()]
+
+    # ------------------------------------------------------------------ set-up
+    def _setup_rng(self, what: int) -> np.random.Generator:
+        return rngs.generator(self.seed, self.run, rngs.SETUP_STREAM, what)
+
+    def _free(self, x: float, y: float) -> bool:
+        row, col = cell_of(x, y, self.resolution, self.cells)
+        return not self.obstacles[row, col]
+
+    def _place_pois(self) -> list[Poi]:
+        w = self.cfg["world"]
+        rng = self._setup_rng(_SETUP_POIS)
+        pois: list[Poi] = []
+        min_sep = float(w["poi_min_separation_m"])
+        count = int(w["poi_count"])
+        # a bound, not a loop forever: too many POIs too far apart cannot fit the map
+        for _ in range(1000 * count):
+            if len(pois) == count:
+                break
+            x, y = rng.uniform(0.0, self.map_size, size=2)
+            attribute = int(rng.integers(0, len(ATTRIBUTES)))
+            complexity = int(rng.integers(1, 4))
+            if not self._free(x, y) or any(math.hypot(x - p.x, y - p.y) < min_sep for p in pois):
+                continue
+            pois.append(Poi(len(pois), float(x), float(y), attribute, complexity,
+                            task_difficulty(self.cfg, complexity)))
+        if len(pois) < count:
+            raise ConfigError(f"config: world.poi_min_separation_m = {min_sep:g} leaves room for only {len(pois)} "
+                              f"of world.poi_count = {count} POIs on the free map; lower one of them")
+        return pois
+
+    def _start_positions(self, lo: float, hi: float) -> np.ndarray:
+        rng = self._setup_rng(_SETUP_STARTS)
+        out = np.empty((len(self.specs), 2))
+        for i in range(len(self.specs)):
+            while True:
+                x, y = rng.uniform(lo, hi, size=2)
+                if self._free(x, y):
+                    out[i] = (x, y)
+                    break
+        return out
+
+    # ------------------------------------------------------------------ views
+    @property
+    def done(self) -> bool:
+        return self.step >= self.max_steps or all(p.done for p in self.pois)
+
+    def snapshot(self) -> WorldSnapshot:
+        agents = tuple(
+            AgentState(index=i, x=float(self.pos[i, 0]), y=float(self.pos[i, 1]),
+                       skills=(float(self.skills[i, 0]), float(self.skills[i, 1]), float(self.skills[i, 2])),
+                       target_poi=int(self.target[i]), performing_poi=int(self.performing[i]),
+                       busy_steps_left=int(self.busy[i]), lost=bool(self.lost[i]), last_event=self.last_event[i],
+                       last_event_poi=int(self.last_event_poi[i]), distance_m=float(self.distance[i]))
+            for i in range(len(self.specs)))
+        return WorldSnapshot(self.run, self.step, self.cfg["terrain"]["name"], tuple(self.pois), agents, self.done)
+
+    def metrics(self) -> dict[str, float]:
+        return self.counters.metrics(self.step)
+
+    # ------------------------------------------------------------------ faults
+    def mark_lost(self, agent: int) -> None:
+        """A silent agent the world gave up on: its performance is abandoned."""
+        if self.lost[agent]:
+            return
+        self.lost[agent] = True
+        if self.performing[agent] >= 0:
+            poi = self.performing[agent]
+            self.pois[poi] = replace(self.pois[poi], performer=-1)
+        self.performing[agent] = -1
+        self.busy[agent] = 0
+        self.last_event[agent] = Event.LOST
+        self.last_event_poi[agent] = -1
+
+    # ------------------------------------------------------------------ stepping
+    def apply(self, actions: Sequence[AgentAction]) -> tuple[TaskOutcome, ...]:
+        """Apply one step of actions (missing agents WAIT) and advance the clock."""
+        if self.done:
+            raise RuntimeError("episode is over")
+        k = self.step
+        by_agent = {a.agent: a for a in actions if a.step == k}
+        noise = rngs.generator(self.seed, self.run, rngs.WORLD_STREAM, k).normal(0.0, self.noise_sd, size=len(self.specs))
+        outcomes: list[TaskOutcome] = []
+        for i in range(len(self.specs)):
+            if self.lost[i]:
+                continue
+            action = by_agent.get(i) or AgentAction(k, i, ActionKind.WAIT, int(self.target[i]))
+            self._note_target(i, action.poi_id, k)
+            if action.refused:
+                self.counters.trust_overrides += 1
+            if self.busy[i] > 0:
+                event = Event.PERFORMING
+            elif action.refused:
+                event = Event.REFUSED
+            elif action.kind == ActionKind.MOVE:
+                event = self._move(i, action.poi_id)
+            elif action.kind == ActionKind.PERFORM:
+                event = self._start_perform(i, action.poi_id)
+            else:
+                event = Event.WAITED
+            event_poi = int(action.poi_id)
+            if self.busy[i] > 0:
+                event_poi = int(self.performing[i])
+                self.busy[i] -= 1
+                if self.busy[i] == 0:
+                    outcome = self._finish(i, k, float(noise[i]))
+                    outcomes.append(outcome)
+                    event = Event.SUCCEEDED if outcome.success else Event.FAILED
+            self.last_event[i] = event
+            self.last_event_poi[i] = event_poi
+            self.counters.count_event(event)
+        self._count_collisions()
+        self.step += 1
+        self.trajectory.append(self.pos.copy())
+        return tuple(outcomes)
+
+    def _note_target(self, i: int, poi_id: int, k: int) -> None:
+        if poi_id != self.target[i]:
+            self.target[i] = poi_id
+            self._assigned_step[i] = k
+
+    def _move(self, i: int, poi_id: int) -> Event:
+        if poi_id < 0 or poi_id >= len(self.pois) or self.pois[poi_id].done:
+            return Event.WASTED_MOVE
+        poi = self.pois[poi_id]
+        x, y = self.pos[i]
+        if math.hypot(poi.x - x, poi.y - y) <= self.task_radius:
+            return Event.WASTED_MOVE  # already close enough to perform
+        budget = float(self._speed[i])
+        travelled = 0.0
+        while budget > 1e-12:
+            wx, wy = poi.x, poi.y
+            if self.planner is not None and self._ground[i]:
+                waypoint = self.planner.next_waypoint(poi_id, x, y)
+                if waypoint is not None:
+                    wx, wy = waypoint
+            dx, dy = wx - x, wy - y
+            dist = math.hypot(dx, dy)
+            if dist <= budget:
+                x, y = wx, wy
+                budget -= dist
+                travelled += dist
+                if (wx, wy) == (poi.x, poi.y):
+                    break
+            else:
+                x, y = x + dx / dist * budget, y + dy / dist * budget
+                travelled += budget
+                budget = 0.0
+        self.pos[i] = (x, y)
+        self.distance[i] += travelled
+        self.counters.total_distance_m += travelled
+        return Event.MOVED if travelled > 0 else Event.WASTED_MOVE
+
+    def _start_perform(self, i: int, poi_id: int) -> Event:
+        if poi_id < 0 or poi_id >= len(self.pois):
+            return Event.INVALID_PERFORM
+        poi = self.pois[poi_id]
+        if poi.done or poi.performer >= 0 or math.hypot(poi.x - self.pos[i, 0], poi.y - self.pos[i, 1]) > self.task_radius:
+            return Event.INVALID_PERFORM
+        self.pois[poi_id] = replace(poi, performer=i)
+        self.performing[i] = poi_id
+        self.busy[i] = poi.complexity  # performing takes `complexity` steps, this one included
+        return Event.PERFORMING
+
+    def _finish(self, i: int, k: int, noise: float) -> TaskOutcome:
+        """P = clip(skill - d + 0.5 + noise, 0, 1); success iff P >= 0.5 (SPEC 3)."""
+        poi = self.pois[self.performing[i]]
+        skill = float(self.skills[i, poi.attribute])
+        performance = min(1.0, max(0.0, skill - poi.difficulty + 0.5 + noise))
+        success = performance >= self.success_threshold
+        self.pois[poi.id] = replace(poi, performer=-1, done=success)
+        self.performing[i] = -1
+        # the task completes at the end of step k, i.e. at sim time (k + 1) * step duration
+        elapsed_steps = k + 1 - int(self._assigned_step[i])
+        self.counters.count_attempt(poi, success, completion_time_s=elapsed_steps * self.step_duration_s)
+        if success and self.skill_learning:
+            self._learn(i, poi)
+        return TaskOutcome(k, i, poi.id, poi.attribute, poi.complexity, poi.difficulty, performance, success, poi.x, poi.y)
+
+    def _learn(self, i: int, poi: Poi) -> None:
+        """Skill increment on success (larger for complex tasks) and cross-agent
+        learning: weaker agents move toward the best agent's skill (SPEC 3, 6.7)."""
+        w = self.cfg["world"]
+        a = poi.attribute
+        self.skills[i, a] = min(1.0, self.skills[i, a] + w["skill_increment"] * poi.complexity)
+        active = ~self.lost
+        best = self.skills[active, a].max()
+        self.skills[active, a] += w["cross_learning_rate"] * (best - self.skills[active, a])
+
+    def _count_collisions(self) -> None:
+        """Count each same-layer pair once per entry into the collision radius."""
+        now: set[tuple[int, int]] = set()
+        active = np.flatnonzero(~self.lost)
+        if len(active) > 1:
+            p = self.pos[active]
+            d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(-1)
+            same = self._ground[active][:, None] == self._ground[active][None, :]
+            close = np.triu((d2 < self.collision_radius ** 2) & same, k=1)
+            for a, b in zip(*np.nonzero(close)):
+                now.add((int(active[a]), int(active[b])))
+        self.counters.collisions += len(now - self._overlapping)
+        self._overlapping = now
