@@ -1,0 +1,138 @@
+"""Tabular Q-learning of one human or robot (SPEC section 4, paper eq. (Q)).
+
+State  = (distance-to-target bucket, own pooled trust bucket, target complexity,
+          skill-match bucket); each has one extra bucket for "no target".
+Action = MOVE to target, PERFORM, WAIT.
+Update = Q(s,a) += alpha [r + gamma max_a' Q(s',a') - Q(s,a)], applied when
+         the agent next decides (the reward is the event the world reports
+         for its last action, so it arrives with the next snapshot).
+
+A decision is two calls, so the ROS node can ask the trust server
+asynchronously in between: ``decide`` picks the Q action, and if it is a
+PERFORM within reach ``needs_trust_check`` is set; ``finish`` applies the
+should_attempt_task reply (a refusal overrides the Q action: the agent waits
+and releases the task).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mhmr_common import rng as rngs
+from mhmr_common.protocol import ActionKind, AgentAction, AgentSpec, AttemptDecision, Event, WorldSnapshot
+
+N_ACTIONS = len(ActionKind)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What ``decide`` chose; pass it to ``finish``."""
+
+    step: int
+    action: ActionKind
+    poi_id: int
+    needs_trust_check: bool
+    busy: bool = False
+
+
+class QAgent:
+    """One agent's Q-table and its pending transition."""
+
+    def __init__(self, cfg: dict, spec: AgentSpec, seed: int, run: int, q_table: np.ndarray | None = None):
+        a = cfg["agents"]
+        self.spec = spec
+        self.seed, self.run = int(seed), int(run)
+        self.alpha, self.gamma, self.epsilon = float(a["alpha"]), float(a["gamma"]), float(a["epsilon"])
+        self.task_radius = float(cfg["world"]["task_radius_m"])
+        self.rewards = a["rewards"]
+        self.distance_edges = np.asarray(a["distance_buckets_m"], dtype=float)
+        self.trust_edges = np.asarray(a["trust_buckets"], dtype=float)
+        self.skill_edges = np.asarray(a["skill_match_buckets"], dtype=float)
+        shape = (len(self.distance_edges) + 2, len(self.trust_edges) + 1, 4, len(self.skill_edges) + 2, N_ACTIONS)
+        if q_table is not None and q_table.shape != shape:
+            raise ValueError(f"q_table shape {q_table.shape} does not match the configured buckets {shape}")
+        self.q = q_table if q_table is not None else np.full(shape, float(a["initial_q"]))
+        self._pending: tuple[tuple[int, ...], int] | None = None  # (state, action) awaiting its reward
+
+    # ------------------------------------------------------------------ state
+    def state(self, snapshot: WorldSnapshot, poi_id: int, trust_table: np.ndarray | None) -> tuple[int, int, int, int]:
+        me = snapshot.agents[self.spec.index]
+        if poi_id < 0 or poi_id >= len(snapshot.pois) or snapshot.pois[poi_id].done:
+            overall = 0.5 if trust_table is None else float(trust_table[self.spec.index].mean())
+            return (len(self.distance_edges) + 1, self._bucket(self.trust_edges, overall), 3, len(self.skill_edges) + 1)
+        poi = snapshot.pois[poi_id]
+        distance = math.hypot(poi.x - me.x, poi.y - me.y)
+        trust = 0.5 if trust_table is None else float(trust_table[self.spec.index, poi.attribute, poi.complexity - 1])
+        match = me.skills[poi.attribute] - poi.difficulty
+        return (self._bucket(self.distance_edges, distance), self._bucket(self.trust_edges, trust),
+                poi.complexity - 1, self._bucket(self.skill_edges, match))
+
+    @staticmethod
+    def _bucket(edges: np.ndarray, value: float) -> int:
+        return int(np.searchsorted(edges, value, side="left"))
+
+    def reward(self, event: Event, snapshot: WorldSnapshot, poi_id: int) -> float | None:
+        """The reward of the event the world reported; None = nothing to learn from."""
+        r = self.rewards
+        if event == Event.SUCCEEDED:
+            complexity = snapshot.pois[poi_id].complexity if 0 <= poi_id < len(snapshot.pois) else 1
+            return r["success_per_complexity"] * complexity
+        return {Event.FAILED: r["failure"], Event.MOVED: r["move"], Event.WASTED_MOVE: r["wasted_move"],
+                Event.WAITED: r["wait"], Event.INVALID_PERFORM: r["invalid_perform"],
+                Event.REFUSED: r["refused"]}.get(event)
+
+    # ------------------------------------------------------------------ acting
+    def decide(self, snapshot: WorldSnapshot, poi_id: int, trust_table: np.ndarray | None) -> Decision:
+        me = snapshot.agents[self.spec.index]
+        k = snapshot.step
+        if me.lost:
+            self._pending = None
+            return Decision(k, ActionKind.WAIT, poi_id, False, busy=True)
+        if me.busy_steps_left > 0:
+            # mid-performance: the world ignores our action; the PERFORM's reward comes when it ends
+            return Decision(k, ActionKind.WAIT, me.performing_poi, False, busy=True)
+        s = self.state(snapshot, poi_id, trust_table)
+        if self._pending is not None:
+            r = self.reward(me.last_event, snapshot, me.last_event_poi)
+            if r is not None:
+                ps, pa = self._pending
+                td = r + self.gamma * float(self.q[s].max()) - self.q[ps + (pa,)]
+                self.q[ps + (pa,)] += self.alpha * td
+            self._pending = None
+        action = self._epsilon_greedy(s, k)
+        self._pending = (s, int(action))
+        needs_check = False
+        if action == ActionKind.PERFORM and 0 <= poi_id < len(snapshot.pois):
+            poi = snapshot.pois[poi_id]
+            needs_check = (not poi.done and poi.performer < 0
+                           and math.hypot(poi.x - me.x, poi.y - me.y) <= self.task_radius)
+        return Decision(k, action, poi_id, needs_check)
+
+    def _epsilon_greedy(self, s: tuple[int, ...], step: int) -> ActionKind:
+        rng = rngs.generator(self.seed, self.run, rngs.agent_stream(self.spec.index), step)
+        explore, random_action, tie = rng.random(), int(rng.integers(N_ACTIONS)), rng.random()
+        if explore < self.epsilon:
+            return ActionKind(random_action)
+        values = self.q[s]
+        best = np.flatnonzero(values == values.max())
+        return ActionKind(int(best[min(int(tie * len(best)), len(best) - 1)]))
+
+    def finish(self, decision: Decision, reply: AttemptDecision | None = None) -> AgentAction:
+        """The action to send; a refusal turns a PERFORM into a released WAIT."""
+        if decision.needs_trust_check and reply is not None and not reply.attempt:
+            return AgentAction(decision.step, self.spec.index, ActionKind.WAIT, decision.poi_id, refused=True)
+        return AgentAction(decision.step, self.spec.index, decision.action, decision.poi_id)
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict:
+        return {"q": self.q.tolist(), "pending": None if self._pending is None else [list(self._pending[0]), self._pending[1]]}
+
+    def load_state_dict(self, state: dict) -> None:
+        q = np.asarray(state["q"], dtype=float)
+        if q.shape != self.q.shape:
+            raise ValueError(f"checkpoint Q-table shape {q.shape} does not match {self.q.shape}")
+        self.q = q
+        p = state.get("pending")
+        self._pending = None if p is None else (tuple(int(v) for v in p[0]), int(p[1]))
