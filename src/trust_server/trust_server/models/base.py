@@ -13,7 +13,10 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Sequence
+
+import numpy as np
 
 from mhmr_common.protocol import AgentSpec, AttemptDecision, TaskOutcome, WorldSnapshot
 
@@ -33,10 +36,33 @@ class TeamInfo:
 
     agents: tuple[AgentSpec, ...]
     base_skills: tuple[tuple[float, float, float], ...]  # nominal skills per agent (its kind's profile)
+    #: difficulty of a task of complexity 1, 2, 3 on this terrain (SPEC section 3)
+    difficulties: tuple[float, float, float] = (0.5, 0.6, 0.7)
+    #: the world's skill learning (SPEC section 3), mirrored by ECT's skill beliefs
+    skill_learning: bool = False
+    skill_increment: float = 0.0
+    cross_learning_rate: float = 0.0
 
-    @property
+    @cached_property
     def humans(self) -> tuple[int, ...]:
         return tuple(a.index for a in self.agents if a.is_human)
+
+    @cached_property
+    def observers(self) -> tuple[int, ...]:
+        """Who can hold trust: the humans, or the virtual observer -1 (the
+        team's shared log, which sees every outcome) when there are none."""
+        return self.humans or (-1,)
+
+    @cached_property
+    def _slots(self) -> dict[int, int]:
+        return {o: s for s, o in enumerate(self.observers)}
+
+    def observer_slot(self, observer: int) -> int:
+        """Row of ``observer`` in a model's per-observer arrays."""
+        try:
+            return self._slots[observer]
+        except (KeyError, TypeError):
+            raise ValueError(f"observer must be one of {list(self.observers)} (got {observer!r})") from None
 
 
 class TrustModel(ABC):
@@ -65,6 +91,34 @@ class TrustModel(ABC):
                        pooled: "PooledView") -> AttemptDecision | None:
         """Optional own decision (ECT); None means "no opinion"."""
         return None
+
+    def trust_grid(self) -> np.ndarray:
+        """Trust of every observer in every agent on every standard task:
+        shape (observers, agents, attributes, complexities); the task of
+        [.., j, c-1] has attribute j, complexity c and ``team.difficulties[c-1]``.
+        Models override this with a vectorised version; this one loops."""
+        obs, n = self.team.observers, len(self.team.agents)
+        grid = np.empty((len(obs), n, 3, 3))
+        for s, o in enumerate(obs):
+            for a in range(n):
+                for j in range(3):
+                    for c in range(3):
+                        grid[s, a, j, c] = self.trust(o, a, TaskInfo(j, c + 1, self.team.difficulties[c]))
+        return grid
+
+    def overall_grid(self) -> np.ndarray:
+        """Task-independent trust of every observer in every agent: (observers, agents)."""
+        obs, n = self.team.observers, len(self.team.agents)
+        return np.array([[self.trust(o, a, None) for a in range(n)] for o in obs], dtype=float).reshape(len(obs), n)
+
+    def note_lost(self, lost: Sequence[bool]) -> None:
+        """Which agents the world has given up on (from the snapshot the
+        outcomes are folded in with); called by the core before ``observe``.
+        Only ECT uses it, to mirror the world's cross-agent learning."""
+
+    def facets(self, target: int) -> tuple[tuple[str, ...], tuple[float, ...]]:
+        """Named trust facets of ``target`` (ECT); () for single-valued models."""
+        return (), ()
 
     @abstractmethod
     def state_dict(self) -> dict[str, Any]:

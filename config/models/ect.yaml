@@ -1,0 +1,24 @@
+# Expectation Confirmation Trust, the paper's model (SPEC section 6.7; paper Table I and
+# eqs. ect_trust_update, ect_decay, ect_decision). Skill learning rates come from world.yaml.
+ect:
+  initial_facet: 0.7                # paper Table I: T_0r = 0.7, a fixed default per facet
+  w_competence: 0.3333333333333333  # our choice; paper silent: equal facet weights
+  w_reliability: 0.3333333333333333
+  w_adaptability: 0.3333333333333334
+  expectation_base: 1.2             # paper Table I: E = skill (1.2 - 0.1 (complexity - 1))
+  expectation_per_complexity: 0.1
+  alpha_base: 0.05                  # paper eq. alpha_dyn: "alpha_base is a small constant (e.g. 0.05)"
+  beta: 2.0                         # our choice; paper silent: scale of tanh(beta D)
+  kappa_cons: 0.5                   # our choice; paper: "kappa_cons > 0 ... boost"
+  consistent_reward: 0.7            # paper: "last few rewards were consistently above 0.7"
+  window: 5                         # our choice; paper: "last few rewards"
+  var_scale: 4.0                    # our choice; paper: varPenalty "proportional to the recent outcome variance"
+  gamma0: 0.02                      # paper eq. ect_decay: "gamma_0 is a baseline decay rate (e.g. 0.02)"
+  delta_confirm: 0.5                # paper: delta(D) = 0.5 for D >= 0
+  delta_disconfirm: 1.0             # paper: delta(D) = 1.0 for D < 0
+  std_ref: 0.25                     # our choice: consistency = max(0, 1 - std(recent P) / std_ref)
+  threshold_base: 0.4               # our choice; paper silent: refuse if trust < 0.4 + 0.1 (complexity - 1)
+  threshold_per_complexity: 0.1
+  better_margin: 0.25               # our choice: another agent is "significantly better" at 1.25x suitability
+  horizon_s: 30.0                   # our choice: suitability = trust x skill / (1 + travel time / horizon)
+  switch_cost: 0.1                  # our choice: refuse a change of attribute if trust - 0.1 < threshold

@@ -1,0 +1,174 @@
+"""ECT (SPEC section 6.7, paper Table I): hand-computed facets, skill beliefs,
+clipping, selective decay, the consistency boost and the three refusal reasons."""
+import json
+import math
+
+import pytest
+
+from trust_test_helpers import make_core, make_model, outcome, poi, snapshot
+
+TOL = 1e-9
+W = {"w_competence": 0.5, "w_reliability": 0.3, "w_adaptability": 0.2}
+
+
+def total(facets):
+    return 0.5 * facets[0] + 0.3 * facets[1] + 0.2 * facets[2]
+
+
+def test_ect_hand_sequence():
+    # team: human 0 (skills .8 .5 .6), UAV 1 (.6 .8 .4); alpha_base .05, beta 2, kappa .5, window 5,
+    # var_scale 4, gamma0 .02, std_ref .25; world skill_increment .01, cross_learning_rate .05
+    m = make_model("ect", 1, 1, W, skill_learning=True)
+    assert m.trust(0, 1, None) == pytest.approx(0.7, abs=TOL)
+    # 1) UAV hazard, complexity 2, P = 0.9 (success). E = 0.8 * 1.1 = 0.88, D = 0.02; D_rel = 1 - .88 = .12
+    #    history [0.9]: var 0 -> alpha_dyn .05, consistency 1 -> no decay; first attempt -> adaptability too
+    m.observe(outcome(1, 0.9, attribute=1, complexity=2), [0])
+    comp1 = 0.7 + 0.05 * math.tanh(0.04)
+    rel1 = 0.7 + 0.05 * math.tanh(0.24)
+    ada1 = comp1
+    assert m.facet[1, 1].tolist() == pytest.approx([comp1, rel1, ada1], abs=TOL)
+    assert m.trust(0, 1, m_task(1, 2)) == pytest.approx(total((comp1, rel1, ada1)), abs=TOL)
+    # skill: UAV hazard .8 + .01 * 2 = .82 (best); human hazard .5 + .05 * (.82 - .5) = .516
+    assert m.belief[1, 1] == pytest.approx(0.82, abs=TOL)
+    assert m.belief[0, 1] == pytest.approx(0.516, abs=TOL)
+    # 2) UAV hazard, complexity 1, P = 0.3 (failure). E = .82 * 1.2 = .984, D = -.684; D_rel = -.984
+    #    history [.9, .3]: var .09, std .3 -> alpha_dyn = .05 / 1.36, consistency max(0, 1 - .3/.25) = 0
+    #    decay factor 1 - .02 * 1 * 1.0 = .98 (D < 0); same attribute as before -> adaptability unchanged
+    m.observe(outcome(1, 0.3, attribute=1, complexity=1), [0])
+    a2 = 0.05 / 1.36
+    comp2 = (comp1 + a2 * math.tanh(2 * -0.684)) * 0.98
+    rel2 = (rel1 + a2 * math.tanh(2 * -0.984)) * 0.98
+    assert m.facet[1, 1].tolist() == pytest.approx([comp2, rel2, ada1], abs=TOL)
+    assert m.belief[1, 1] == pytest.approx(0.82, abs=TOL)          # no learning on failure
+    # 3) human survivor, complexity 3, P = 0.95. E = .8 * 1.0 = .8, D = .15, D_rel = .2; no decay
+    m.observe(outcome(0, 0.95, attribute=0, complexity=3), [0])
+    comp3 = 0.7 + 0.05 * math.tanh(0.3)
+    rel3 = 0.7 + 0.05 * math.tanh(0.4)
+    assert m.facet[0, 0].tolist() == pytest.approx([comp3, rel3, comp3], abs=TOL)
+    # skill: human survivor .8 + .03 = .83; UAV survivor .6 + .05 * (.83 - .6) = .6115
+    assert m.belief[0, 0] == pytest.approx(0.83, abs=TOL)
+    assert m.belief[1, 0] == pytest.approx(0.6115, abs=TOL)
+    # task-independent trust: mean over attributes
+    assert m.trust(0, 1, None) == pytest.approx((0.7 + total((comp2, rel2, ada1)) + 0.7) / 3, abs=TOL)
+    names, values = m.facets(1)
+    assert names == ("competence", "reliability", "adaptability")
+    assert values == pytest.approx(((0.7 + comp2 + 0.7) / 3, (0.7 + rel2 + 0.7) / 3, (0.7 + ada1 + 0.7) / 3), abs=TOL)
+
+
+def m_task(attribute, complexity):
+    from trust_server.models.base import TaskInfo
+    return TaskInfo(attribute, complexity, 0.5 + 0.1 * (complexity - 1))
+
+
+def test_ect_consistency_boost_after_window():
+    # window 3, skill learning off: UAV hazard c1, E = .96; P = .8 three times -> D = -.16
+    m = make_model("ect", 1, 1, {"window": 3}, skill_learning=False)
+    t = math.tanh(2 * -0.16)
+    m.observe(outcome(1, 0.8, 1, 1), [0])          # [.8]: alpha .05, consistency 1 (std 0)
+    m.observe(outcome(1, 0.8, 1, 1), [0])          # [.8 .8]: not yet a full window -> .05
+    assert m.facet[1, 1, 0] == pytest.approx(0.7 + 0.1 * t, abs=TOL)
+    m.observe(outcome(1, 0.8, 1, 1), [0])          # [.8 .8 .8] all > .7 -> alpha .05 * 1.5
+    assert m.facet[1, 1, 0] == pytest.approx(0.7 + 0.1 * t + 0.075 * t, abs=TOL)
+
+
+def test_ect_partial_consistency_decay():
+    # alpha_base 0 isolates the decay. human hazard belief .5, c1: E = .6
+    m = make_model("ect", 1, 1, {"alpha_base": 0.0}, skill_learning=False)
+    m.observe(outcome(0, 0.5, 1, 1), [0])          # [.5]: consistency 1 -> no decay
+    assert m.facet[0, 1, 0] == pytest.approx(0.7, abs=TOL)
+    m.observe(outcome(0, 0.7, 1, 1), [0])          # [.5 .7]: std .1 -> consistency .6; D = .1 >= 0 -> delta .5
+    assert m.facet[0, 1, 0] == pytest.approx(0.7 * (1 - 0.02 * 0.4 * 0.5), abs=TOL)
+
+
+@pytest.mark.parametrize("second, factor", [(0.6, 1 - 0.1 * 0.5), (0.4, 1 - 0.1 * 1.0)])
+def test_ect_decay_delta(second, factor):
+    # alpha_base 0, gamma0 .1, std_ref tiny -> consistency 0 from the 2nd outcome on.
+    # human hazard: E = .5 * 1.2 = .6. 2nd P = .6 -> D = 0 (delta .5); P = .4 -> D = -.2 (delta 1.0)
+    m = make_model("ect", 1, 1, {"alpha_base": 0.0, "gamma0": 0.1, "std_ref": 1e-6}, skill_learning=False)
+    m.observe(outcome(0, 0.2, 1, 1), [0])
+    m.observe(outcome(0, second, 1, 1), [0])
+    assert m.facet[0, 1, 0] == pytest.approx(0.7 * factor, abs=TOL)
+
+
+def test_ect_clips_at_one_and_zero():
+    up = make_model("ect", 1, 1, {"alpha_base": 1.0, "gamma0": 0.0, "beta": 10.0}, skill_learning=False)
+    up.observe(outcome(1, 1.0, 2, 1), [0])          # UAV resource: E = .48, D = .52 -> .7 + tanh(5.2) > 1
+    assert up.facet[1, 2].tolist() == [1.0, 1.0, 1.0]
+    down = make_model("ect", 1, 1, {"alpha_base": 1.0, "gamma0": 0.0, "beta": 10.0}, skill_learning=False)
+    down.observe(outcome(1, 0.0, 1, 1), [0])        # UAV hazard: E = .96, D = -.96 -> .7 - tanh(9.6) < 0
+    assert down.facet[1, 1].tolist() == [0.0, 0.0, 0.0]
+
+
+def test_ect_unobserved_outcome_changes_no_facet_but_skill_learns():
+    m = make_model("ect", 1, 1, skill_learning=True)
+    m.observe(outcome(1, 0.9, 1, 1), [])
+    assert m.facet[1, 1].tolist() == [0.7, 0.7, 0.7]
+    assert m.belief[1, 1] == pytest.approx(0.81, abs=TOL)
+
+
+def test_ect_updates_once_per_outcome_not_per_observer():
+    one = make_model("ect", 3, 1)
+    many = make_model("ect", 3, 1)
+    one.observe(outcome(3, 0.9, 1, 1), [0])
+    many.observe(outcome(3, 0.9, 1, 1), [0, 1, 2])
+    assert one.state_dict() == many.state_dict()
+
+
+# ----------------------------------------------------------------- should_attempt
+def ect_core(facet_value=None, **params):
+    core = make_core("ect", humans=1, robots=2, params=params or None)  # human 0, UAV 1, UGV 2
+    if facet_value is not None:
+        state = json.loads(json.dumps(core.state_dict()))
+        state["model_state"]["facet"] = [[[facet_value] * 3 for _ in range(3)] for _ in range(3)]
+        core.load_state_dict(state)
+    return core
+
+
+def test_ect_refuses_below_complexity_threshold():
+    core = ect_core(0.55)                          # trust .55; thresholds .4, .5, .6
+    snap = snapshot([(50, 50), (50, 50), (90, 90)], step=3, pois=[poi(0, 50, 50, 1, 3), poi(1, 50, 50, 1, 1)],
+                    performing=(0, 2))
+    before = core.state_dict()
+    d = core.should_attempt(1, 0, 3, snap)
+    assert (d.attempt, d.reason, d.better_agent) == (False, "trust_below_threshold", -1)
+    assert (d.trust, d.threshold) == (pytest.approx(0.55, abs=TOL), pytest.approx(0.6, abs=TOL))
+    d = core.should_attempt(1, 1, 3, snap)         # simple task: threshold .4 -> ok
+    assert (d.attempt, d.reason, d.threshold) == (True, "ok", pytest.approx(0.4, abs=TOL))
+    assert core.state_dict() == before
+
+
+def test_ect_names_a_better_agent():
+    core = ect_core()                              # all trust .7
+    # survivor POI at (50, 50); UAV 1 (survivor .6) asks; human 0 (survivor .8) stands there too.
+    # suitability: UAV .7 * .6 = .42, human .7 * .8 = .56 > 1.25 * .42 = .525; UGV .7 * .5 far away
+    snap = snapshot([(50, 50), (50, 50), (60, 50)], step=2, pois=[poi(4, 50, 50, 0, 1)])
+    d = core.should_attempt(1, 4, 2, snap)
+    assert (d.attempt, d.reason, d.better_agent) == (False, "better_agent_available", 0)
+    # human 10 m away: .56 / (1 + 10 / 30) = .42 < .525 -> no longer significantly better
+    snap = snapshot([(60, 50), (50, 50), (60, 50)], step=2, pois=[poi(4, 50, 50, 0, 1)])
+    assert core.should_attempt(1, 4, 2, snap).reason == "ok"
+    # a busy or lost human is not available
+    for kw in ({"performing": (0,)}, {"lost": (0,)}):
+        snap = snapshot([(50, 50), (50, 50), (60, 50)], step=2, pois=[poi(4, 50, 50, 0, 1)], **kw)
+        assert core.should_attempt(1, 4, 2, snap).reason == "ok"
+
+
+def test_ect_switching_cost():
+    core = ect_core(0.65)
+    snap = snapshot([(90, 90), (50, 50), (90, 90)], step=5, pois=[poi(0, 50, 50, 0, 3)], performing=(0, 2))
+    assert core.should_attempt(1, 0, 5, snap).reason == "ok"       # no previous attempt
+    state = core.state_dict()
+    state["model_state"]["last_attribute"] = [-1, 1, -1]           # UAV last did a hazard task
+    core.load_state_dict(state)
+    d = core.should_attempt(1, 0, 5, snap)                         # .65 - .1 < .6 -> refuse
+    assert (d.attempt, d.reason) == (False, "switching_cost_too_high")
+    snap_same = snapshot([(90, 90), (50, 50), (90, 90)], step=5, pois=[poi(0, 50, 50, 1, 3)], performing=(0, 2))
+    assert core.should_attempt(1, 0, 5, snap_same).reason == "ok"  # same attribute: no switch
+
+
+def test_ect_cross_learning_skips_lost_agents():
+    # human 0, UAV 1, UGV 2 on hazard (.5 .8 .6). UAV succeeds at complexity 1: .8 + .01 = .81 (best).
+    # UGV is lost: stays .6; human moves .5 + .05 * (.81 - .5) = .5155 (world.py mirrors this rule)
+    core = make_core("ect", humans=1, robots=2)
+    core.observe([outcome(1, 0.95, 1, 1, x=0, y=0)], snapshot([(0, 0), (0, 0), (0, 0)], lost=(2,)))
+    assert core.model.belief[:, 1].tolist() == pytest.approx([0.5155, 0.81, 0.6], abs=TOL)
