@@ -1,0 +1,244 @@
+"""The team task board and the allocator built on it (SPEC section 7).
+
+The board remembers which agent claims which POI. Claims persist across steps
+until an event in a snapshot releases them:
+
+* the POI is done (``Event.SUCCEEDED`` or ``Poi.done``);
+* the agent refused the task (``Event.REFUSED``): the (agent, POI) pair is then
+  blocked for ``allocator.refusal_cooldown_steps``;
+* the agent failed it (``Event.FAILED``): blocked for
+  ``allocator.failure_cooldown_steps`` (0 = the agent may be offered it again
+  at once, by the policy);
+* the agent is lost (``AgentState.lost``).
+
+An agent that is performing (``performing_poi != -1``) always keeps that POI.
+Free agents (not lost, no claim) are then matched to pending, unclaimed,
+unblocked POIs by the configured policy (``policies.py``).
+
+Cooldown timing: an event seen in snapshot ``k`` (it happened in step k-1)
+with a cooldown of ``n`` steps keeps the pair off the board for the
+assignments of steps ``k .. k+n-1``; it may be offered again at step ``k+n``.
+
+Everything here is a pure function of (board state, snapshot, trust table):
+no randomness, and calling ``assign`` twice for the same step gives the same
+answer, so the ROS mode stays deterministic when a snapshot is re-delivered.
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from mhmr_common.protocol import ATTRIBUTES, COMPLEXITIES, AgentSpec, Assignment, Event, WorldSnapshot
+
+from .policies import get_policy
+
+NO_POI = -1
+STATE_VERSION = 1
+
+
+class TaskBoard:
+    """Claims (agent -> POI id) and cooldown blocks ((agent, POI) -> first free step)."""
+
+    def __init__(self) -> None:
+        self.claims: dict[int, int] = {}
+        self.blocked_until: dict[tuple[int, int], int] = {}
+
+    # ------------------------------------------------------------------ queries
+
+    def claim_of(self, agent: int) -> int:
+        return self.claims.get(agent, NO_POI)
+
+    def claimant_of(self, poi_id: int) -> int:
+        for agent, poi in self.claims.items():
+            if poi == poi_id:
+                return agent
+        return NO_POI
+
+    def is_blocked(self, agent: int, poi_id: int, step: int) -> bool:
+        return step < self.blocked_until.get((agent, poi_id), -1)
+
+    # ------------------------------------------------------------------ changes
+
+    def claim(self, agent: int, poi_id: int) -> None:
+        """Give ``poi_id`` to ``agent``; any other claimant of it loses it."""
+        for other in [a for a, p in self.claims.items() if p == poi_id and a != agent]:
+            del self.claims[other]
+        self.claims[agent] = poi_id
+
+    def release(self, agent: int) -> None:
+        self.claims.pop(agent, None)
+
+    def block(self, agent: int, poi_id: int, step: int, cooldown_steps: int) -> None:
+        """Keep (agent, POI) off the board for steps ``step .. step+cooldown-1``."""
+        if cooldown_steps <= 0 or poi_id < 0:
+            return
+        key = (agent, poi_id)
+        self.blocked_until[key] = max(self.blocked_until.get(key, -1), step + cooldown_steps)
+
+    def expire(self, step: int) -> None:
+        """Forget blocks that no longer apply at ``step`` (keeps the state small)."""
+        for key in [k for k, until in self.blocked_until.items() if until <= step]:
+            del self.blocked_until[key]
+
+    def apply_events(self, snapshot: WorldSnapshot, refusal_cooldown_steps: int,
+                     failure_cooldown_steps: int) -> None:
+        """Release and protect claims from the events of the step that just ended."""
+        step = snapshot.step
+        self.expire(step)
+        pois = {poi.id: poi for poi in snapshot.pois}
+        for state in snapshot.agents:
+            agent = state.index
+            event_poi = state.last_event_poi if state.last_event_poi >= 0 else self.claim_of(agent)
+            if state.last_event == Event.REFUSED:
+                self.release(agent)
+                self.block(agent, event_poi, step, refusal_cooldown_steps)
+            elif state.last_event == Event.FAILED:
+                self.release(agent)
+                self.block(agent, event_poi, step, failure_cooldown_steps)
+            elif state.last_event == Event.SUCCEEDED:
+                self.release(agent)
+            if state.lost:
+                self.release(agent)
+        # Performing agents keep (or take) the POI they are working on.
+        for state in snapshot.agents:
+            if not state.lost and state.performing_poi >= 0:
+                self.claim(state.index, state.performing_poi)
+        # Claims on POIs that are done, unknown, or performed by someone else go.
+        for agent, poi_id in list(self.claims.items()):
+            poi = pois.get(poi_id)
+            if poi is None or poi.done or (poi.performer >= 0 and poi.performer != agent):
+                del self.claims[agent]
+
+    # ------------------------------------------------------------------ state
+
+    def state_dict(self) -> dict:
+        return {
+            "claims": [[agent, poi] for agent, poi in sorted(self.claims.items())],
+            "blocked": [[agent, poi, until] for (agent, poi), until in sorted(self.blocked_until.items())],
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        self.claims = {int(agent): int(poi) for agent, poi in d["claims"]}
+        self.blocked_until = {(int(agent), int(poi)): int(until) for agent, poi, until in d["blocked"]}
+
+
+class Allocator:
+    """Task board plus policy: one ``Assignment`` per agent per step.
+
+    ``cfg`` is the resolved configuration (``mhmr_common.config.load_config``);
+    only ``cfg["allocator"]`` and ``cfg["terrain"]["ground_speed_factor"]``
+    are read. ``agents`` are the team's specs in index order.
+    """
+
+    def __init__(self, cfg: dict, agents: tuple[AgentSpec, ...]):
+        allocator_cfg = cfg["allocator"]
+        self.policy_name: str = allocator_cfg["policy"]
+        self.policy = get_policy(self.policy_name)
+        self.refusal_cooldown_steps = int(allocator_cfg["refusal_cooldown_steps"])
+        self.failure_cooldown_steps = int(allocator_cfg["failure_cooldown_steps"])
+        self.min_travel_time_s = float(allocator_cfg["min_travel_time_s"])
+        self.ground_speed_factor = float(cfg["terrain"]["ground_speed_factor"])
+        self.agents: tuple[AgentSpec, ...] = tuple(agents)
+        for position, spec in enumerate(self.agents):
+            if spec.index != position:
+                raise ValueError(f"allocator: agents must be in index order "
+                                 f"(agent at position {position} has index {spec.index})")
+        self.board = TaskBoard()
+        self._run: int | None = None
+        self._last_step: int | None = None
+        self._board_before_last_step: dict | None = None
+
+    def reset(self) -> None:
+        """Forget every claim and block (a new episode)."""
+        self.board = TaskBoard()
+        self._run = None
+        self._last_step = None
+        self._board_before_last_step = None
+
+    # ------------------------------------------------------------------ the step
+
+    def assign(self, snapshot: WorldSnapshot, trust_table: np.ndarray | None) -> tuple[Assignment, ...]:
+        """Assignments for ``snapshot.step``, one per agent in index order.
+
+        ``trust_table`` has shape (n_agents, 3, 3): [agent, attribute,
+        complexity - 1]; None means no trust information (0.5 everywhere).
+        """
+        self._check_snapshot(snapshot)
+        trust = self._trust_array(trust_table)
+        if self._run is not None and snapshot.run != self._run:
+            self.reset()
+        if self._last_step is not None and snapshot.step == self._last_step:
+            # The same step again (a re-delivered snapshot): answer it afresh
+            # from the board as it was before, so the answer cannot differ.
+            self.board.load_state_dict(self._board_before_last_step)
+        elif self._last_step is not None and snapshot.step < self._last_step:
+            raise ValueError(f"allocator: snapshot step {snapshot.step} is before the last step {self._last_step} "
+                             f"of run {snapshot.run}; call reset() for a new episode")
+        self._board_before_last_step = copy.deepcopy(self.board.state_dict())
+        self._run = snapshot.run
+        self._last_step = snapshot.step
+
+        board = self.board
+        board.apply_events(snapshot, self.refusal_cooldown_steps, self.failure_cooldown_steps)
+        free = [state.index for state in snapshot.agents if not state.lost and board.claim_of(state.index) == NO_POI]
+        claimed = set(board.claims.values())
+        candidates = [poi for poi in sorted(snapshot.pois, key=lambda p: p.id)
+                      if not poi.done and poi.performer < 0 and poi.id not in claimed]
+        if free and candidates:
+            step = snapshot.step
+            choice = self.policy(
+                free=free, candidates=candidates, snapshot=snapshot, specs=self.agents, trust=trust,
+                is_blocked=lambda agent, poi_id: board.is_blocked(agent, poi_id, step),
+                ground_speed_factor=self.ground_speed_factor, min_travel_time_s=self.min_travel_time_s)
+            for agent, poi_id in sorted(choice.items()):
+                board.claim(agent, poi_id)
+        return tuple(Assignment(step=snapshot.step, agent=spec.index, poi_id=board.claim_of(spec.index))
+                     for spec in self.agents)
+
+    # ------------------------------------------------------------------ state
+
+    def state_dict(self) -> dict:
+        """Everything needed to continue exactly where this allocator is (JSON-safe)."""
+        return {
+            "version": STATE_VERSION,
+            "policy": self.policy_name,
+            "run": self._run,
+            "last_step": self._last_step,
+            "board": self.board.state_dict(),
+            "board_before_last_step": copy.deepcopy(self._board_before_last_step),
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        if d.get("version") != STATE_VERSION:
+            raise ValueError(f"allocator: state version must be {STATE_VERSION} (got {d.get('version')!r})")
+        if d.get("policy") != self.policy_name:
+            raise ValueError(f"allocator: state was saved with policy {d.get('policy')!r}, "
+                             f"this allocator uses {self.policy_name!r}")
+        self._run = None if d["run"] is None else int(d["run"])
+        self._last_step = None if d["last_step"] is None else int(d["last_step"])
+        self.board = TaskBoard()
+        self.board.load_state_dict(d["board"])
+        before = d["board_before_last_step"]
+        self._board_before_last_step = None if before is None else copy.deepcopy(before)
+
+    # ------------------------------------------------------------------ checks
+
+    def _check_snapshot(self, snapshot: WorldSnapshot) -> None:
+        if len(snapshot.agents) != len(self.agents):
+            raise ValueError(f"allocator: snapshot has {len(snapshot.agents)} agents, the team has {len(self.agents)}")
+        for position, state in enumerate(snapshot.agents):
+            if state.index != position:
+                raise ValueError(f"allocator: snapshot.agents[{position}].index must be {position} (got {state.index})")
+
+    def _trust_array(self, trust_table: np.ndarray | None) -> np.ndarray:
+        shape = (len(self.agents), len(ATTRIBUTES), len(COMPLEXITIES))
+        if trust_table is None:
+            return np.full(shape, 0.5)
+        trust = np.asarray(trust_table, dtype=float)
+        if trust.shape != shape:
+            raise ValueError(f"allocator: trust_table must have shape {shape} [agent, attribute, complexity-1] "
+                             f"(got {trust.shape})")
+        if not np.all(np.isfinite(trust)):
+            raise ValueError("allocator: trust_table must be finite (got NaN or inf)")
+        return np.clip(trust, 0.0, 1.0)
