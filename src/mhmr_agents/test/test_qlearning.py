@@ -186,7 +186,9 @@ def test_epsilon_zero_picks_the_argmax():
 
 
 def test_epsilon_one_is_random_whatever_q_says():
-    a = make_agent(epsilon=1.0)
+    # 600 decisions need an episode of 600 steps (one exploration row per step)
+    cfg = load_config("2h2r", "notrust", overrides={"agents": {"epsilon": 1.0}, "world": {"max_steps": 600}})
+    a = QAgent(cfg, SPEC, 7, 0)
     a.q[a.state(snap(0, me()), 0, None)] = [0.0, 0.0, 100.0]
     counts = Counter(a.decide(snap(k, me()), 0, None).action for k in range(600))
     # uniform over 3 actions: about 200 each

@@ -1,9 +1,12 @@
 """Randomness as a pure function of (seed, run, stream, step) (SPEC section 2).
 
-No component keeps a generator across steps: each draw site asks for the
-generator of its own (seed, run, stream, step) and draws in a fixed order. So
-the numbers an agent sees never depend on message arrival order, which is what
-makes the ROS mode reproduce the batch engine exactly.
+No component draws from a generator whose position depends on what happened
+before: set-up draws come from their own (seed, run, stream, what) generator,
+and per-step draws from a *step table*, one row per step, made once per
+episode from (seed, run, stream). Row k is the draw of step k whatever order
+messages arrived in, which is what makes the ROS mode reproduce the batch
+engine exactly. (A table costs one generator per stream and episode instead
+of one per step: building a PCG64 from a SeedSequence is the slow part.)
 """
 from __future__ import annotations
 
@@ -32,3 +35,12 @@ def generator(seed: int, run: int, stream: int, step: int) -> np.random.Generato
 
 def agent_stream(agent_index: int) -> int:
     return AGENT_STREAM_BASE + int(agent_index)
+
+
+def step_table(seed: int, run: int, stream: int, steps: int, width: int, normal: bool = False) -> np.ndarray:
+    """Per-step draws of one stream, shape (steps, width): row k belongs to step k.
+
+    Uniform on [0, 1) by default, standard normal with ``normal=True``.
+    """
+    rng = generator(seed, run, stream, EPISODE_STEP)
+    return rng.standard_normal((steps, width)) if normal else rng.random((steps, width))

@@ -499,8 +499,11 @@ def test_performance_noise_is_the_world_stream_draw_of_that_step():
     w = _perform_world(complexity=2, skill=0.7, humans=2, performance_noise_sd=sd)
     act(w, (0, PERFORM, 0))
     (o,) = act(w, (0, PERFORM, 0))  # ends in step 1
-    # noise for agent 0 at step 1: N(0, sd) draws of (seed 1, run 0, world stream 0, step 1), agent order
-    noise = np.random.Generator(np.random.PCG64(np.random.SeedSequence([1, 0, 0, 1]))).normal(0.0, sd, size=2)[0]
+    # noise for agent 0 at step 1: row 1, column 0 of the world stream's step table, a
+    # (max_steps, n_agents) standard-normal block of (seed 1, run 0, world stream 0, EPISODE_STEP), times sd
+    table = np.random.Generator(np.random.PCG64(np.random.SeedSequence([1, 0, 0, 2**32 - 1]))).standard_normal(
+        (w.max_steps, 2))
+    noise = sd * table[1, 0]
     # P = 0.7 - 0.6 + 0.5 + noise
     assert o.performance == pytest.approx(min(1.0, max(0.0, 0.6 + noise)))
 

@@ -175,7 +175,7 @@ class Allocator:
         elif self._last_step is not None and snapshot.step < self._last_step:
             raise ValueError(f"allocator: snapshot step {snapshot.step} is before the last step {self._last_step} "
                              f"of run {snapshot.run}; call reset() for a new episode")
-        self._board_before_last_step = copy.deepcopy(self.board.state_dict())
+        self._board_before_last_step = self.board.state_dict()  # fresh lists: no copy needed
         self._run = snapshot.run
         self._last_step = snapshot.step
 

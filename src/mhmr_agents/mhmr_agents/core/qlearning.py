@@ -54,6 +54,8 @@ class QAgent:
         if q_table is not None and q_table.shape != shape:
             raise ValueError(f"q_table shape {q_table.shape} does not match the configured buckets {shape}")
         self.q = q_table if q_table is not None else np.full(shape, float(a["initial_q"]))
+        # exploration draws of every step: (explore?, random action, tie-break)
+        self._draws = rngs.step_table(seed, run, rngs.agent_stream(spec.index), int(cfg["world"]["max_steps"]), 3)
         self._pending: tuple[tuple[int, ...], int] | None = None  # (state, action) awaiting its reward
 
     # ------------------------------------------------------------------ state
@@ -111,10 +113,9 @@ class QAgent:
         return Decision(k, action, poi_id, needs_check)
 
     def _epsilon_greedy(self, s: tuple[int, ...], step: int) -> ActionKind:
-        rng = rngs.generator(self.seed, self.run, rngs.agent_stream(self.spec.index), step)
-        explore, random_action, tie = rng.random(), int(rng.integers(N_ACTIONS)), rng.random()
+        explore, pick, tie = self._draws[step]
         if explore < self.epsilon:
-            return ActionKind(random_action)
+            return ActionKind(min(int(pick * N_ACTIONS), N_ACTIONS - 1))
         values = self.q[s]
         best = np.flatnonzero(values == values.max())
         return ActionKind(int(best[min(int(tie * len(best)), len(best) - 1)]))

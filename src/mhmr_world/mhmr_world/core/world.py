@@ -58,6 +58,8 @@ class World:
         self.pos = self._start_positions(lo * self.resolution, hi * self.resolution)
         jitter = self._setup_rng(_SETUP_SKILLS).normal(0.0, float(w["skill_jitter_sd"]), size=(n, len(ATTRIBUTES)))
         self.skills = np.clip(np.array([base_skills(cfg, s) for s in self.specs]) + jitter, 0.0, 1.0)
+        # performance noise of every (step, agent), drawn once (see mhmr_common.rng)
+        self._noise = rngs.step_table(self.seed, self.run, rngs.WORLD_STREAM, self.max_steps, n, normal=True)
         self.planner = (GridPlanner(self.obstacles, self.resolution, {p.id: (p.x, p.y) for p in self.pois})
                         if self.obstacles.any() else None)
 
@@ -155,7 +157,7 @@ class World:
             raise RuntimeError("episode is over")
         k = self.step
         by_agent = {a.agent: a for a in actions if a.step == k}
-        noise = rngs.generator(self.seed, self.run, rngs.WORLD_STREAM, k).normal(0.0, self.noise_sd, size=len(self.specs))
+        noise = self._noise[k] * self.noise_sd
         outcomes: list[TaskOutcome] = []
         for i in range(len(self.specs)):
             if self.lost[i]:
