@@ -1,0 +1,62 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  mhmr Fast DDS profile (Fast DDS 2.14): keep discovery and data on this host.
+
+  - Shared memory for data between processes on this host, plus UDPv4 bound to the
+    loopback interface only (interfaceWhiteList 127.0.0.1); the builtin transports
+    (which would bind every interface) are off.
+  - Discovery by unicast to 127.0.0.1 as the initial peer. maxInitialPeersRange is
+    raised from its default (4) so that participant ids 0..119 on this host are
+    probed: teams of 100+ agent processes on one domain are discovered in seconds.
+    It must stay <= 120: a domain owns 250 ports (7400 + 250*domain + 10 + 2*id), so
+    probing id 120+ sends to the NEXT domain's ports and two runs see each other
+    (measured: with 200, a run on domain N discovered the nodes of domain N+1).
+  - Metatraffic unicast on 127.0.0.1; no multicast leaves the host.
+
+  Selected by FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE
+  (set by scripts/env.sh and mhmr_common.ros_env.ros_environment()).
+-->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>mhmr_shm</transport_id>
+        <type>SHM</type>
+      </transport_descriptor>
+      <transport_descriptor>
+        <transport_id>mhmr_udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+        <maxInitialPeersRange>120</maxInitialPeersRange>
+      </transport_descriptor>
+    </transport_descriptors>
+
+    <participant profile_name="mhmr_localhost_participant" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <initialPeersList>
+            <locator>
+              <udpv4>
+                <address>127.0.0.1</address>
+              </udpv4>
+            </locator>
+          </initialPeersList>
+          <metatrafficUnicastLocatorList>
+            <locator>
+              <udpv4>
+                <address>127.0.0.1</address>
+              </udpv4>
+            </locator>
+          </metatrafficUnicastLocatorList>
+        </builtin>
+        <useBuiltinTransports>false</useBuiltinTransports>
+        <userTransports>
+          <transport_id>mhmr_shm</transport_id>
+          <transport_id>mhmr_udp_loopback</transport_id>
+        </userTransports>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>

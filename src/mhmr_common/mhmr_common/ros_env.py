@@ -1,0 +1,172 @@
+"""ROS 2 environment of an mhmr run: a free ROS_DOMAIN_ID and the variables a child needs.
+
+Pure Python (no rclpy import), so the orchestrator and the tests can use it before
+any ROS library is loaded.
+
+- ``free_domain_id()`` picks a ``ROS_DOMAIN_ID`` that no other live mhmr run on this
+  host holds. Each run holds an exclusive ``fcntl.flock`` on
+  ``/tmp/mhmr-domains/<id>.lock`` for the lifetime of the process that chose it; the
+  kernel drops the lock when that process exits, so a crashed run frees its domain.
+- ``ros_environment(domain_id)`` returns the variables to add to a child process's
+  environment so that it talks Fast DDS on that domain, on this host only
+  (SPEC section 8: shipped profile ``config/dds/fastdds_localhost.xml``).
+"""
+from __future__ import annotations
+
+import errno
+import fcntl
+import os
+from pathlib import Path
+
+#: Domains handed out. 0..100 keeps every Fast DDS port (7400 + 250*id + 11 + 2*p) below
+#: the Linux ephemeral range (32768+) for the 120 participants per domain (p = 0..119)
+#: that the shipped profile probes (maxInitialPeersRange 120).
+MIN_DOMAIN_ID = 0
+MAX_DOMAIN_ID = 100
+#: Participants per domain that discovery by initial peers reaches.
+MAX_PARTICIPANTS_PER_DOMAIN = 120
+#: Domain 0 is what any other ROS 2 user on the host gets by default: hand it out last.
+_PREFERENCE = tuple(range(1, MAX_DOMAIN_ID + 1)) + (0,)
+
+LOCK_DIR = Path(os.environ.get("MHMR_DOMAIN_LOCK_DIR", "/tmp/mhmr-domains"))
+PROFILE_NAME = "fastdds_localhost.xml"
+
+_held: dict[int, int] = {}  # domain id -> fd holding its lock (this process)
+
+
+class DomainError(RuntimeError):
+    """No ROS domain could be reserved."""
+
+
+def _lock_path(domain_id: int) -> Path:
+    return LOCK_DIR / f"{domain_id}.lock"
+
+
+def _try_lock(domain_id: int) -> bool:
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    try:
+        os.chmod(LOCK_DIR, 0o1777)  # shared by every user's runs, like /tmp
+    except PermissionError:
+        pass
+    fd = os.open(_lock_path(domain_id), os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+            return False
+        raise
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    _held[domain_id] = fd
+    return True
+
+
+def free_domain_id(preferred: int | None = None) -> int:
+    """Reserve and return a ROS_DOMAIN_ID no other live mhmr run on this host uses.
+
+    ``preferred`` is tried first (e.g. a user's ``--domain-id``). The reservation lasts
+    until ``release_domain_id()`` or the end of this process. Raises DomainError when
+    every domain in 0..101 is taken.
+    """
+    if preferred is not None:
+        if not MIN_DOMAIN_ID <= preferred <= MAX_DOMAIN_ID:
+            raise DomainError(
+                f"domain_id must be in {MIN_DOMAIN_ID}..{MAX_DOMAIN_ID} (got {preferred})")
+        if preferred in _held or _try_lock(preferred):
+            return preferred
+        raise DomainError(f"ROS_DOMAIN_ID {preferred} is in use by another mhmr run "
+                          f"(lock {_lock_path(preferred)})")
+    for domain_id in _PREFERENCE:
+        if domain_id in _held:
+            continue
+        if _try_lock(domain_id):
+            return domain_id
+    raise DomainError(f"all ROS domains {MIN_DOMAIN_ID}..{MAX_DOMAIN_ID} are in use by "
+                      f"other mhmr runs (locks in {LOCK_DIR})")
+
+
+def release_domain_id(domain_id: int) -> None:
+    """Give back a domain reserved by this process (no-op if not held)."""
+    fd = _held.pop(domain_id, None)
+    if fd is not None:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+
+
+def held_domain_ids() -> tuple[int, ...]:
+    """Domains this process holds right now."""
+    return tuple(sorted(_held))
+
+
+def dds_profile_path() -> Path:
+    """The shipped Fast DDS profile (``config/dds/fastdds_localhost.xml``)."""
+    candidates = []
+    if os.environ.get("MHMR_CONFIG_DIR"):
+        candidates.append(Path(os.environ["MHMR_CONFIG_DIR"]) / "dds" / PROFILE_NAME)
+    candidates += [parent / "config" / "dds" / PROFILE_NAME
+                   for parent in Path(__file__).resolve().parents]
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise FileNotFoundError(f"cannot find config/dds/{PROFILE_NAME}; set MHMR_CONFIG_DIR")
+
+
+def ros_environment(domain_id: int, hosts: str = "localhost") -> dict[str, str]:
+    """The environment variables a child ROS process of a run needs.
+
+    ``hosts='localhost'`` (the default) keeps discovery and data on this host with the
+    shipped Fast DDS profile (SHM + UDPv4 on 127.0.0.1, 127.0.0.1 as initial peer);
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is then left unset (see below).
+    Any other value is a comma- or semicolon-separated list of hosts to span; they are
+    passed as ``ROS_STATIC_PEERS`` with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, the
+    standard ROS 2 way to reach named hosts only (no profile: it binds to loopback).
+
+    An empty value means "remove this variable" (``child_environment()`` does that);
+    merge the rest into a copy of ``os.environ`` (it does not carry PATH etc.).
+    """
+    if not MIN_DOMAIN_ID <= int(domain_id) <= 232:
+        raise ValueError(f"domain_id must be in 0..232 (got {domain_id})")
+    env = {
+        "ROS_DOMAIN_ID": str(int(domain_id)),
+        "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
+        "ROS_LOCALHOST_ONLY": "",  # deprecated in Jazzy, warns when set: unset it
+    }
+    if hosts in ("localhost", "127.0.0.1", "", None):
+        profile = str(dds_profile_path())
+        env.update({
+            "FASTRTPS_DEFAULT_PROFILES_FILE": profile,
+            "FASTDDS_DEFAULT_PROFILES_FILE": profile,
+            # Unset on purpose: the profile already binds every socket to 127.0.0.1.
+            # With LOCALHOST as well, rmw_fastrtps_cpp 8.4 opens extra UDP sockets on
+            # 0.0.0.0 and on the host's network interface (measured with `ss -uanp`);
+            # without it, all sockets stay on loopback and discovery is as fast.
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "",
+            "ROS_STATIC_PEERS": "",
+        })
+    else:
+        peers = ";".join(h.strip() for h in hosts.replace(",", ";").split(";") if h.strip())
+        env.update({
+            "FASTRTPS_DEFAULT_PROFILES_FILE": "",
+            "FASTDDS_DEFAULT_PROFILES_FILE": "",
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "ROS_STATIC_PEERS": peers,
+        })
+    return env
+
+
+def child_environment(domain_id: int, hosts: str = "localhost",
+                      base: dict[str, str] | None = None) -> dict[str, str]:
+    """``base`` (default ``os.environ``) with ``ros_environment()`` applied.
+
+    Empty values in ``ros_environment()`` mean "unset" and are removed.
+    """
+    env = dict(os.environ if base is None else base)
+    for key, value in ros_environment(domain_id, hosts).items():
+        if value == "":
+            env.pop(key, None)
+        else:
+            env[key] = value
+    return env
