@@ -1,0 +1,210 @@
+"""``mhmr``: run teams, sweep the paper's experiment, inspect a running team.
+
+Every bad input ends in one line on stderr naming the option or field and what
+is allowed, with exit code 2 and no traceback; nothing already written is
+touched before the input has been validated.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+from mhmr_common.config import MODEL_NAMES, TEAMS_DIR, ConfigError, available
+
+from .orchestrator import TeamError
+
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+
+
+class UsageError(ConfigError):
+    """Bad command-line input."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, not usage + line
+        raise UsageError(f"{self.prog}: {message}")
+
+
+# ---------------------------------------------------------------------------- argument types
+def _int_at_least(lo: int, name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {lo} (got {text!r})") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {lo} (got {value})")
+        return value
+    return parse
+
+
+def _positive_float(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive number (got {text!r})") from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive number (got {text})")
+        return value
+    return parse
+
+
+def _model(text: str) -> str:
+    if text not in MODEL_NAMES:
+        raise argparse.ArgumentTypeError(f"unknown model {text!r} (allowed: {', '.join(MODEL_NAMES)})")
+    return text
+
+
+def _team(text: str) -> str:
+    teams = available(TEAMS_DIR)
+    if text not in teams:
+        raise argparse.ArgumentTypeError(f"unknown team {text!r} (allowed: {', '.join(teams)})")
+    return text
+
+
+def _list_of(item, name: str):
+    def parse(text: str) -> list[str]:
+        values = [v.strip() for v in text.split(",") if v.strip()]
+        if not values:
+            raise argparse.ArgumentTypeError(f"{name} must be a comma-separated, non-empty list")
+        return [item(v) for v in values]
+    return parse
+
+
+def _domain(text: str) -> int:
+    value = _int_at_least(0, "--domain")(text)
+    if value > 232:
+        raise argparse.ArgumentTypeError(f"--domain must be an integer in [0, 232] (got {value})")
+    return value
+
+
+# ---------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mhmr", description="Trust-aware task allocation for multi-human multi-robot teams.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run one team for one or more episodes")
+    run.add_argument("--mode", choices=("ros", "batch"), default="ros",
+                     help="ros: every node its own ROS 2 process (default); batch: in-process")
+    run.add_argument("--team", type=_team, default="2h2r")
+    run.add_argument("--model", type=_model, default="ect")
+    run.add_argument("--seed", type=_int_at_least(0, "--seed"), default=0)
+    run.add_argument("--run", dest="first_run", type=_int_at_least(0, "--run"), default=0,
+                     help="index of the first run (episode); runs are numbered from here")
+    run.add_argument("--runs", type=_int_at_least(1, "--runs"), default=1)
+    run.add_argument("--layout", choices=("process", "single"), default="process",
+                     help="ros mode: one process per agent (default) or all agents in one process")
+    run.add_argument("--rate", type=_positive_float("--rate"), default=None,
+                     help="ros mode: cap on steps per second (default: as fast as the barrier allows)")
+    run.add_argument("--domain", type=_domain, default=None, help="ros mode: ROS_DOMAIN_ID (default: a free one)")
+    run.add_argument("--config", default=None, help="YAML file overriding any default of config/")
+    run.add_argument("--json", action="store_true", help="print metrics as JSON")
+    run.add_argument("--run-dir", default=None, help="ros mode: where logs and state go (default: a temp dir)")
+
+    sweep = sub.add_parser("sweep", help="the paper's experiment: models x teams x runs")
+    sweep.add_argument("--mode", choices=("batch", "ros"), default="batch")
+    sweep.add_argument("--models", type=_list_of(_model, "--models"), default=None)
+    sweep.add_argument("--teams", type=_list_of(_team, "--teams"), default=None)
+    sweep.add_argument("--runs", type=_int_at_least(1, "--runs"), default=None)
+    sweep.add_argument("--seed", type=_int_at_least(0, "--seed"), default=None)
+    sweep.add_argument("--jobs", type=_int_at_least(1, "--jobs"), default=os.cpu_count() or 1)
+    sweep.add_argument("--out", required=True, help="output folder")
+    sweep.add_argument("--config", default=None, help="YAML file overriding any default of config/")
+    sweep.add_argument("--no-figures", action="store_true")
+    sweep.add_argument("--no-progress", action="store_true")
+
+    from . import ros_tools
+    ros_tools.add_parsers(sub, _domain, _positive_float, _int_at_least)
+    return parser
+
+
+# ---------------------------------------------------------------------------- commands
+def _print_metrics(result_rows: list[dict], as_json: bool) -> None:
+    if as_json:
+        clean = [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+                 for row in result_rows]
+        print(json.dumps(clean[0] if len(clean) == 1 else clean, indent=2))
+        return
+    for row in result_rows:
+        print(f"run {row['run']}  model {row['model']}  team {row['team']}  terrain {row['terrain']}")
+        for key, value in row.items():
+            if key not in ("run", "model", "team", "terrain", "seed"):
+                print(f"  {key:24s} {value:.6g}" if isinstance(value, float) else f"  {key:24s} {value}")
+
+
+def cmd_run(args) -> int:
+    from .batch import load_overrides
+    overrides = load_overrides(args.config)
+    from mhmr_common.config import load_config
+    cfg = load_config(args.team, args.model, overrides)  # validate before starting anything
+    if args.mode == "batch":
+        from .episode import run_episode
+        rows = []
+        q_tables = None
+        for run in range(args.first_run, args.first_run + args.runs):
+            result = run_episode(cfg, args.seed, run, q_tables=q_tables)
+            if cfg["agents"]["carry_q"]:
+                q_tables = result.q_tables
+            rows.append(result.row())
+        _print_metrics(rows, args.json)
+        return 0
+    from .orchestrator import run_team
+    rows = run_team(cfg, args)
+    _print_metrics(rows, args.json)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from mhmr_common.config import load_config
+    from .batch import load_overrides, run_sweep
+    overrides = load_overrides(args.config)
+    experiment = load_config(overrides=overrides)["experiment"]
+    models = args.models or experiment["models"]
+    teams = args.teams or experiment["teams"]
+    runs = args.runs or experiment["runs"]
+    seed = experiment["seed"] if args.seed is None else args.seed
+    out = Path(args.out)
+    if args.mode == "ros":
+        from .orchestrator import run_sweep_ros
+        run_sweep_ros(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress)
+    else:
+        run_sweep(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress,
+                  figures=not args.no_figures)
+    print(f"wrote {out / 'per_run.csv'}, {out / 'summary.csv'}, {out / 'summary.md'}, {out / 'config.yaml'}"
+          + ("" if args.no_figures else f" and {out / 'figures'}/"))
+    return 0
+
+
+def _inspect(args) -> int:
+    from . import ros_tools
+    return ros_tools.COMMANDS[args.command](args)
+
+
+COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except ConfigError as exc:
+        print(f"mhmr: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except TeamError as exc:
+        print(f"mhmr: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:
+        print("mhmr: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,208 @@
+"""Start a team as ROS 2 processes, run its episodes, stop every process.
+
+There is no ``ros2 launch`` here: this module is the launcher. ``Team`` writes
+the resolved config into a run directory, picks a free ``ROS_DOMAIN_ID`` (or
+takes ``--domain``), starts the world, trust server, allocator and agent
+processes with the host-only DDS profile, and collects each episode's metrics
+from the files the world writes. Every child runs in its own session so a
+Ctrl-C reaches the orchestrator first, which then stops them all: SIGTERM,
+a grace period, SIGKILL for stragglers. No orphans.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mhmr_common.config import ConfigError, config_dir, dump
+from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
+from mhmr_common.team import build_team
+
+GRACE_S = 5.0
+
+
+class TeamError(RuntimeError):
+    """A team process failed; the message names it and points at its log."""
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    log_path: Path
+    popen: subprocess.Popen | None = None
+
+
+@dataclass
+class Team:
+    cfg: dict
+    seed: int
+    first_run: int = 0
+    runs: int = 1
+    layout: str = "process"
+    rate_hz: float = 0.0
+    domain: int | None = None
+    run_dir: Path | None = None
+    world_params: dict = field(default_factory=dict)
+    children: list[Child] = field(default_factory=list)
+
+    def __post_init__(self):
+        if self.layout not in ("process", "single"):
+            raise ConfigError(f"--layout must be one of process, single (got {self.layout!r})")
+        self._own_domain = self.domain is None
+        self.domain = free_domain_id() if self.domain is None else self.domain
+        self.run_dir = Path(self.run_dir) if self.run_dir else Path(tempfile.mkdtemp(prefix="mhmr-run-"))
+        (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        self.config_file = self.run_dir / "config.yaml"
+        self.config_file.write_text(dump(self.cfg))
+        self.env = child_environment(self.domain)
+        self.env.setdefault("PYTHONUNBUFFERED", "1")
+
+    # ------------------------------------------------------------------ processes
+    def _ros_args(self, params: dict, params_file: str | None = None, remaps: dict | None = None,
+                  log_level: str = "warn") -> list[str]:
+        args = ["--ros-args", "--log-level", log_level]
+        if params_file:
+            args += ["--params-file", params_file]
+        for key, value in {"config_file": str(self.config_file), **params}.items():
+            args += ["-p", f"{key}:={value}"]
+        for key, value in (remaps or {}).items():
+            args += ["-r", f"{key}:={value}"]
+        return args
+
+    def _python(self, module: str, ros_args: list[str]) -> list[str]:
+        return [sys.executable, "-m", module, *ros_args]
+
+    def plan(self) -> list[Child]:
+        ros_dir = config_dir() / "ros"
+        logs = self.run_dir / "logs"
+        world = {"seed": self.seed, "first_run": self.first_run, "runs": self.runs, "rate_hz": float(self.rate_hz),
+                 "run_dir": str(self.run_dir), **self.world_params}
+        children = [
+            Child("world", self._python("mhmr_world.node", self._ros_args(world, str(ros_dir / "world.yaml"), log_level="info")),
+                  logs / "world.log"),
+            Child("trust_server", self._python("trust_server.node", self._ros_args({})), logs / "trust_server.log"),
+            Child("allocator", self._python("allocator.node", self._ros_args({})), logs / "allocator.log"),
+        ]
+        specs = build_team(self.cfg)
+        if self.layout == "single":
+            argv = [sys.executable, "-c", "from mhmr_agents.node import main_single; main_single()",
+                    *self._ros_args({"agents": ",".join(s.name for s in specs)})]
+            children.append(Child("agents", argv, logs / "agents.log"))
+        else:
+            children += [Child(s.name, self._python("mhmr_agents.node", self._ros_args({}, remaps={"__ns": f"/{s.name}"})),
+                               logs / f"{s.name}.log") for s in specs]
+        return children
+
+    def start(self) -> None:
+        self.children = self.plan()
+        for child in self.children:
+            self._spawn(child)
+
+    def _spawn(self, child: Child) -> None:
+        log = open(child.log_path, "ab")
+        # own session: a terminal's Ctrl-C goes to us, and we stop the children in order
+        child.popen = subprocess.Popen(child.argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                       stdin=subprocess.DEVNULL, start_new_session=True)
+        log.close()
+
+    def child(self, name: str) -> Child:
+        return next(c for c in self.children if c.name == name)
+
+    def stop(self) -> None:
+        """SIGTERM everyone, wait, then SIGKILL whatever is left; reap all."""
+        alive = [c for c in self.children if c.popen is not None and c.popen.poll() is None]
+        for c in alive:
+            _signal_group(c.popen, signal.SIGTERM)
+        deadline = time.monotonic() + GRACE_S
+        for c in alive:
+            try:
+                c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _signal_group(c.popen, signal.SIGKILL)
+                c.popen.wait()
+        if self._own_domain:
+            release_domain_id(self.domain)
+
+    # ------------------------------------------------------------------ results
+    def metrics_path(self, run: int) -> Path:
+        return self.run_dir / f"metrics_run{run}.json"
+
+    def wait(self, timeout_s: float | None = None, on_episode=None) -> list[dict]:
+        """Rows of every run, in order; raises TeamError if a process fails."""
+        rows: list[dict] = []
+        runs = list(range(self.first_run, self.first_run + self.runs))
+        start = time.monotonic()
+        world = self.child("world")
+        while len(rows) < len(runs):
+            run = runs[len(rows)]
+            path = self.metrics_path(run)
+            if path.exists():
+                rows.append(json.loads(path.read_text()))
+                if on_episode:
+                    on_episode(rows[-1])
+                continue
+            code = world.popen.poll()
+            if code is not None and not path.exists():
+                raise TeamError(f"world exited with code {code} before run {run} finished; log: {world.log_path}"
+                                + _tail(world.log_path))
+            for c in self.children:
+                if c is not world and c.popen.poll() not in (None, 0):
+                    raise TeamError(f"{c.name} exited with code {c.popen.returncode}; log: {c.log_path}"
+                                    + _tail(c.log_path))
+            if timeout_s is not None and time.monotonic() - start > timeout_s:
+                raise TeamError(f"run {run} did not finish within {timeout_s:.0f} s; logs in {self.run_dir / 'logs'}")
+            time.sleep(0.05)
+        return rows
+
+    def __enter__(self) -> "Team":
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def _signal_group(popen: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(popen.pid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def _tail(path: Path, lines: int = 5) -> str:
+    try:
+        text = path.read_text(errors="replace").strip().splitlines()[-lines:]
+    except OSError:
+        return ""
+    return ("\n  " + "\n  ".join(text)) if text else ""
+
+
+class _Terminate(Exception):
+    pass
+
+
+def _raise_terminate(*_):
+    raise _Terminate()
+
+
+def run_team(cfg: dict, args) -> list[dict]:
+    """``mhmr run`` in ros mode: start, run every episode, stop."""
+    previous = signal.signal(signal.SIGTERM, _raise_terminate)
+    team = Team(cfg, args.seed, args.first_run, args.runs, args.layout, args.rate or 0.0, args.domain,
+                args.run_dir)
+    print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
+          f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
+    try:
+        with team:
+            return team.wait()
+    except _Terminate:
+        raise KeyboardInterrupt from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)

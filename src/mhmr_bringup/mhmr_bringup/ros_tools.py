@@ -1,0 +1,237 @@
+"""Inspection of a running team without ros2cli: topics, nodes, echo, hz, call.
+
+Each command joins the team's domain (``--domain N``) with the same host-only
+DDS profile the team uses, waits briefly for discovery, and reads the graph.
+Message types are resolved from the graph and imported by name, so any
+topic, ours or not, can be echoed.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import os
+import sys
+import time
+from typing import Any
+
+import yaml
+
+from mhmr_common.config import ConfigError
+from mhmr_common.ros_env import ros_environment
+
+
+def _join_domain(domain: int) -> None:
+    """Point this process's rclpy at ``domain`` before rclpy.init reads the env."""
+    for key, value in ros_environment(domain).items():
+        if value == "":
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+
+
+class Session:
+    """rclpy up on the team's domain, one node, torn down on exit."""
+
+    def __init__(self, domain: int, discovery_s: float):
+        _join_domain(domain)
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        self.rclpy = rclpy
+        rclpy.init(args=[])
+        self.node = rclpy.create_node(f"mhmr_inspect_{os.getpid()}")
+        self.executor = EventsExecutor()
+        self.executor.add_node(self.node)
+        self.spin(discovery_s)
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.1, max(0.0, end - time.monotonic())))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def import_type(type_name: str):
+    """'mhmr_interfaces/msg/WorldState' -> the generated class."""
+    try:
+        package, kind, name = type_name.split("/")
+        return getattr(importlib.import_module(f"{package}.{kind}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise ConfigError(f"cannot import type {type_name!r} (is its package built and sourced?)") from None
+
+
+def to_plain(msg: Any) -> Any:
+    """A message as plain dicts/lists/numbers, for YAML or JSON output."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {field: to_plain(getattr(msg, field)) for field in msg.get_fields_and_field_types()}
+    if isinstance(msg, (list, tuple)) or type(msg).__name__ == "ndarray" or type(msg).__name__ == "array":
+        return [to_plain(v) for v in msg]
+    if isinstance(msg, bytes):
+        return list(msg)
+    if isinstance(msg, float) and not math.isfinite(msg):
+        return str(msg)
+    return msg
+
+
+def _topic_type(session: Session, topic: str) -> str:
+    types = dict(session.node.get_topic_names_and_types())
+    if topic not in types:
+        known = ", ".join(sorted(types)) or "none"
+        raise ConfigError(f"topic {topic!r} is not on this domain (found: {known})")
+    return types[topic][0]
+
+
+def _qos_for(session: Session, topic: str):
+    """Reliable + transient_local when every publisher offers it, so latched
+    topics (/world/pois, /world/episode) replay; best effort never misses."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    infos = session.node.get_publishers_info_by_topic(topic)
+    reliable = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+    latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def cmd_topics(args) -> int:
+    with Session(args.domain, args.wait) as s:
+        for name, types in sorted(s.node.get_topic_names_and_types()):
+            print(f"{name}  [{', '.join(types)}]  publishers {s.node.count_publishers(name)}  "
+                  f"subscribers {s.node.count_subscribers(name)}")
+    return 0
+
+
+def cmd_nodes(args) -> int:
+    with Session(args.domain, args.wait) as s:
+        me = s.node.get_name()
+        for name, namespace in sorted(s.node.get_node_names_and_namespaces(), key=lambda t: (t[1], t[0])):
+            if name != me:
+                print(f"{namespace.rstrip('/')}/{name}")
+    return 0
+
+
+def cmd_echo(args) -> int:
+    with Session(args.domain, args.wait) as s:
+        msg_type = import_type(_topic_type(s, args.topic))
+        seen: list[Any] = []
+
+        def show(msg) -> None:
+            seen.append(1)
+            data = to_plain(msg)
+            print(json.dumps(data) if args.json else yaml.safe_dump(data, sort_keys=False).rstrip() + "\n---",
+                  flush=True)
+
+        s.node.create_subscription(msg_type, args.topic, show, _qos_for(s, args.topic))
+        limit = 1 if args.once else args.count
+        end = time.monotonic() + args.timeout if args.timeout else math.inf
+        while (limit is None or len(seen) < limit) and time.monotonic() < end:
+            s.spin(0.1)
+        if not seen and args.timeout:
+            raise ConfigError(f"no message on {args.topic} within {args.timeout:g} s")
+    return 0
+
+
+def cmd_hz(args) -> int:
+    with Session(args.domain, args.wait) as s:
+        msg_type = import_type(_topic_type(s, args.topic))
+        stamps: list[float] = []
+        s.node.create_subscription(msg_type, args.topic, lambda _m: stamps.append(time.monotonic()),
+                                   _qos_for(s, args.topic))
+        end = time.monotonic() + args.duration
+        while time.monotonic() < end:
+            s.spin(0.1)
+        if len(stamps) < 2:
+            raise ConfigError(f"fewer than 2 messages on {args.topic} in {args.duration:g} s")
+        gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+        mean = sum(gaps) / len(gaps)
+        sd = math.sqrt(sum((g - mean) ** 2 for g in gaps) / len(gaps))
+        print(f"{args.topic}: average rate {1.0 / mean:.2f} Hz over {len(stamps)} messages "
+              f"(min gap {min(gaps) * 1e3:.1f} ms, max {max(gaps) * 1e3:.1f} ms, sd {sd * 1e3:.1f} ms)")
+    return 0
+
+
+def fill(msg: Any, values: Any, where: str) -> None:
+    """Set fields of ``msg`` from a mapping; unknown or mistyped fields are errors."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where}: expected a mapping of field: value (got {values!r})")
+    fields = msg.get_fields_and_field_types()
+    for key, value in values.items():
+        if key not in fields:
+            raise ConfigError(f"{where}: unknown field {key!r} (allowed: {', '.join(fields)})")
+        current = getattr(msg, key)
+        if hasattr(current, "get_fields_and_field_types"):
+            fill(current, value, f"{where}.{key}")
+            continue
+        try:
+            setattr(msg, key, value)
+        except (AssertionError, TypeError, ValueError):
+            raise ConfigError(f"{where}: field {key} must be {fields[key]} (got {value!r})") from None
+
+
+def cmd_call(args) -> int:
+    try:
+        values = yaml.safe_load(args.values) if args.values else {}
+    except yaml.YAMLError:
+        raise ConfigError(f"call: request {args.values!r} is not valid YAML, e.g. '{{agent_id: uav_1, poi_id: 3}}'") from None
+    with Session(args.domain, args.wait) as s:
+        services = dict(s.node.get_service_names_and_types())
+        if args.service not in services:
+            raise ConfigError(f"service {args.service!r} is not on this domain (found: {', '.join(sorted(services)) or 'none'})")
+        srv_type = import_type(services[args.service][0])
+        request = srv_type.Request()
+        fill(request, values or {}, "request")
+        client = s.node.create_client(srv_type, args.service)
+        if not client.wait_for_service(timeout_sec=args.timeout):
+            raise ConfigError(f"service {args.service} did not answer within {args.timeout:g} s")
+        future = client.call_async(request)
+        end = time.monotonic() + args.timeout
+        while not future.done() and time.monotonic() < end:
+            s.spin(0.05)
+        if not future.done():
+            raise ConfigError(f"service {args.service} did not reply within {args.timeout:g} s")
+        print(yaml.safe_dump(to_plain(future.result()), sort_keys=False).rstrip())
+    return 0
+
+
+COMMANDS = {"topics": cmd_topics, "nodes": cmd_nodes, "echo": cmd_echo, "hz": cmd_hz, "call": cmd_call}
+
+
+def add_parsers(sub, domain_type, positive_float, int_at_least) -> None:
+    """The inspection sub-commands of ``mhmr``."""
+    def common(p):
+        p.add_argument("--domain", type=domain_type, default=_env_domain(), required=_env_domain() is None,
+                       help="ROS_DOMAIN_ID of the team (printed by `mhmr run`); default: $ROS_DOMAIN_ID")
+        p.add_argument("--wait", type=positive_float("--wait"), default=2.0, help="seconds of discovery first")
+        return p
+    common(sub.add_parser("topics", help="list topics of a running team"))
+    common(sub.add_parser("nodes", help="list nodes of a running team"))
+    echo = common(sub.add_parser("echo", help="print messages of a topic"))
+    echo.add_argument("topic")
+    echo.add_argument("--once", action="store_true")
+    echo.add_argument("--count", type=int_at_least(1, "--count"), default=None)
+    echo.add_argument("--json", action="store_true", help="one JSON object per line")
+    echo.add_argument("--timeout", type=positive_float("--timeout"), default=None)
+    hz = common(sub.add_parser("hz", help="measure the rate of a topic"))
+    hz.add_argument("topic")
+    hz.add_argument("--duration", type=positive_float("--duration"), default=5.0)
+    call = common(sub.add_parser("call", help="call a service, e.g. /trust_server/should_attempt_task"))
+    call.add_argument("service")
+    call.add_argument("values", nargs="?", default="", help="request as YAML, e.g. '{agent_id: uav_1, poi_id: 3}'")
+    call.add_argument("--timeout", type=positive_float("--timeout"), default=10.0)
+
+
+def _env_domain() -> int | None:
+    value = os.environ.get("ROS_DOMAIN_ID", "")
+    return int(value) if value.isdigit() else None
+
+
+if __name__ == "__main__":
+    sys.exit("use: mhmr topics|nodes|echo|hz|call")

@@ -1,0 +1,139 @@
+"""Translation between mhmr_interfaces messages and the protocol records.
+
+This is the only module of mhmr_common that touches ROS message types (it
+imports generated message classes, never rclpy). Round trips are exact: a
+float64 field carries a Python float bit for bit, which is what lets the ROS
+mode reproduce the batch engine's metrics.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import numpy as np
+from geometry_msgs.msg import Point
+from mhmr_interfaces.msg import AgentAction as AgentActionMsg
+from mhmr_interfaces.msg import AgentState as AgentStateMsg
+from mhmr_interfaces.msg import Assignment as AssignmentMsg
+from mhmr_interfaces.msg import Assignments as AssignmentsMsg
+from mhmr_interfaces.msg import Poi as PoiMsg
+from mhmr_interfaces.msg import TaskOutcome as TaskOutcomeMsg
+from mhmr_interfaces.msg import TaskOutcomes as TaskOutcomesMsg
+from mhmr_interfaces.msg import TrustEstimate as TrustEstimateMsg
+from mhmr_interfaces.msg import TrustState as TrustStateMsg
+from mhmr_interfaces.msg import WorldState as WorldStateMsg
+
+from .names import MAP_FRAME
+from .protocol import (KINDS, ActionKind, AgentAction, AgentSpec, AgentState, Assignment, Event, Poi, TaskOutcome,
+                       WorldSnapshot)
+
+
+def _point(x: float, y: float) -> Point:
+    return Point(x=float(x), y=float(y), z=0.0)
+
+
+def poi_to_msg(p: Poi) -> PoiMsg:
+    return PoiMsg(id=p.id, position=_point(p.x, p.y), attribute=p.attribute, complexity=p.complexity,
+                  difficulty=p.difficulty, done=p.done, performer=p.performer)
+
+
+def poi_from_msg(m: PoiMsg) -> Poi:
+    return Poi(int(m.id), m.position.x, m.position.y, int(m.attribute), int(m.complexity), m.difficulty,
+               bool(m.done), int(m.performer))
+
+
+def world_state_to_msg(s: WorldSnapshot, specs: Sequence[AgentSpec], stamp) -> WorldStateMsg:
+    msg = WorldStateMsg(step=s.step, run=s.run, terrain=s.terrain, done=s.done,
+                        pois=[poi_to_msg(p) for p in s.pois])
+    msg.header.stamp = stamp
+    msg.header.frame_id = MAP_FRAME
+    agents = []
+    for a, spec in zip(s.agents, specs):
+        agents.append(AgentStateMsg(
+            index=a.index, name=spec.name, kind=KINDS.index(spec.kind), position=_point(a.x, a.y),
+            speed_mps=spec.speed_mps, sensing_range_m=spec.sensing_range_m, supervisor=spec.supervisor,
+            skills=list(a.skills), target_poi=a.target_poi, performing_poi=a.performing_poi,
+            busy_steps_left=a.busy_steps_left, lost=a.lost, last_event=int(a.last_event),
+            last_event_poi=a.last_event_poi, distance_m=a.distance_m))
+    msg.agents = agents
+    return msg
+
+
+def world_state_from_msg(m: WorldStateMsg) -> WorldSnapshot:
+    agents = tuple(AgentState(
+        index=int(a.index), x=a.position.x, y=a.position.y, skills=tuple(float(v) for v in a.skills),
+        target_poi=int(a.target_poi), performing_poi=int(a.performing_poi), busy_steps_left=int(a.busy_steps_left),
+        lost=bool(a.lost), last_event=Event(a.last_event), last_event_poi=int(a.last_event_poi),
+        distance_m=a.distance_m) for a in m.agents)
+    return WorldSnapshot(int(m.run), int(m.step), m.terrain, tuple(poi_from_msg(p) for p in m.pois), agents,
+                         bool(m.done))
+
+
+def specs_from_world_state(m: WorldStateMsg) -> tuple[AgentSpec, ...]:
+    return tuple(AgentSpec(int(a.index), a.name, KINDS[a.kind], a.speed_mps, a.sensing_range_m, int(a.supervisor))
+                 for a in m.agents)
+
+
+def action_to_msg(a: AgentAction, run: int, agent_id: str, stamp) -> AgentActionMsg:
+    msg = AgentActionMsg(run=run, step=a.step, agent=a.agent, agent_id=agent_id, action=int(a.kind),
+                         poi_id=a.poi_id, refused=a.refused)
+    msg.header.stamp = stamp
+    msg.header.frame_id = MAP_FRAME
+    return msg
+
+
+def action_from_msg(m: AgentActionMsg) -> AgentAction:
+    return AgentAction(int(m.step), int(m.agent), ActionKind(m.action), int(m.poi_id), bool(m.refused))
+
+
+def outcomes_to_msg(outcomes: Iterable[TaskOutcome], specs: Sequence[AgentSpec], run: int, step: int,
+                    stamp) -> TaskOutcomesMsg:
+    msg = TaskOutcomesMsg(run=run, step=step, outcomes=[TaskOutcomeMsg(
+        step=o.step, agent=o.agent, agent_id=specs[o.agent].name, poi_id=o.poi_id, attribute=o.attribute,
+        complexity=o.complexity, difficulty=o.difficulty, performance=o.performance, success=o.success,
+        position=_point(o.x, o.y)) for o in outcomes])
+    msg.header.stamp = stamp
+    msg.header.frame_id = MAP_FRAME
+    return msg
+
+
+def outcomes_from_msg(m: TaskOutcomesMsg) -> tuple[TaskOutcome, ...]:
+    return tuple(TaskOutcome(int(o.step), int(o.agent), int(o.poi_id), int(o.attribute), int(o.complexity),
+                             o.difficulty, o.performance, bool(o.success), o.position.x, o.position.y)
+                 for o in m.outcomes)
+
+
+def assignments_to_msg(assignments: Sequence[Assignment], specs: Sequence[AgentSpec], run: int, step: int,
+                       stamp) -> AssignmentsMsg:
+    msg = AssignmentsMsg(run=run, step=step, assignments=[
+        AssignmentMsg(agent=a.agent, agent_id=specs[a.agent].name, poi_id=a.poi_id) for a in assignments])
+    msg.header.stamp = stamp
+    msg.header.frame_id = MAP_FRAME
+    return msg
+
+
+def assignments_from_msg(m: AssignmentsMsg) -> tuple[Assignment, ...]:
+    return tuple(Assignment(int(m.step), int(a.agent), int(a.poi_id)) for a in m.assignments)
+
+
+def trust_state_to_msg(table: np.ndarray, overall: np.ndarray, facets: Sequence[tuple[Sequence[str], Sequence[float]]],
+                       direct: Sequence[int], specs: Sequence[AgentSpec], model: str, run: int, step: int,
+                       stamp) -> TrustStateMsg:
+    """``step`` is the step whose decisions this trust serves: every outcome up
+    to step - 1 is folded in (SPEC section 8: "answered from trust after k-1")."""
+    msg = TrustStateMsg(run=run, step=step, model=model, estimates=[TrustEstimateMsg(
+        agent=spec.index, agent_id=spec.name, trust=float(overall[spec.index]),
+        pooled_by_task=[float(v) for v in table[spec.index].reshape(-1)],
+        direct_observations=int(direct[spec.index]), facet_names=list(facets[spec.index][0]),
+        facets=[float(v) for v in facets[spec.index][1]]) for spec in specs])
+    msg.header.stamp = stamp
+    msg.header.frame_id = MAP_FRAME
+    return msg
+
+
+def trust_table_from_msg(m: TrustStateMsg, n_agents: int) -> np.ndarray:
+    """The (n_agents, 3, 3) pooled trust table [agent, attribute, complexity - 1]."""
+    table = np.full((n_agents, 3, 3), 0.5)
+    for e in m.estimates:
+        if e.agent < n_agents:
+            table[e.agent] = np.asarray(e.pooled_by_task, dtype=float).reshape(3, 3)
+    return table

@@ -1,0 +1,35 @@
+"""Every public ROS name of the system, in one place (SPEC section 8).
+
+Keep these stable: other robot stacks subscribe to them.
+"""
+
+# node names (the agent node's name is its kind-less "agent", under /<agent_id>)
+WORLD_NODE = "world"
+TRUST_SERVER_NODE = "trust_server"
+ALLOCATOR_NODE = "allocator"
+AGENT_NODE = "agent"
+
+# topics
+CLOCK = "/clock"
+WORLD_STATE = "/world/state"
+WORLD_POIS = "/world/pois"                  # transient_local: late joiners get the POIs
+TASK_OUTCOMES = "/world/task_outcomes"
+EPISODE_CONTROL = "/world/episode"          # transient_local: reset/start/stop of episodes
+EPISODE_METRICS = "/episode/metrics"
+ASSIGNMENTS = "/allocator/assignments"
+TRUST_STATE = "/trust/state"
+TRUST_MARKERS = "/trust/markers"
+HEARTBEAT = "/mhmr/heartbeat"               # readiness and liveness of every node
+
+# services
+SHOULD_ATTEMPT_TASK = "/trust_server/should_attempt_task"
+
+# relative names under an agent's namespace (/<agent_id>/pose, /<agent_id>/action)
+AGENT_POSE = "pose"
+AGENT_ACTION = "action"
+
+MAP_FRAME = "map"
+
+
+def agent_topic(agent_id: str, relative: str) -> str:
+    return f"/{agent_id}/{relative}"

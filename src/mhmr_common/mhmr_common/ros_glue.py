@@ -1,0 +1,131 @@
+"""rclpy glue shared by the four node kinds: QoS, readiness, spinning.
+
+Not a core: this module imports rclpy. The cores never import it.
+
+Readiness is what keeps the lockstep deterministic: a node announces READY for
+run r on ``/mhmr/heartbeat`` (transient_local, so the world sees the latest
+even if it joined late) only once every one of its own publishers has matched
+all the subscribers it must reach. A reliable writer delivers to every reader
+it has matched, so once all nodes are READY no step message can be lost.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Callable, Iterable
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import ParameterDescriptor
+
+from builtin_interfaces.msg import Time
+from mhmr_interfaces.msg import Heartbeat
+
+from . import names
+from .config import ConfigError, read_yaml, validate
+
+#: per-step traffic: reliable, deep enough that a slow reader never drops a step
+STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+#: state a late joiner must still get (POIs, episode control, heartbeats)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+STATE_STARTING, STATE_READY, STATE_RUNNING, STATE_DONE = (Heartbeat.STATE_STARTING, Heartbeat.STATE_READY,
+                                                          Heartbeat.STATE_RUNNING, Heartbeat.STATE_DONE)
+
+
+def sim_stamp(step: int, step_duration_s: float) -> Time:
+    """The stamp of step ``step`` in sim time, computed, never read off a clock."""
+    nanos = int(round(step * step_duration_s * 1e9))
+    return Time(sec=nanos // 1_000_000_000, nanosec=nanos % 1_000_000_000)
+
+
+class TeamNode(Node):
+    """A node of the team: reads the resolved config and reports readiness."""
+
+    def __init__(self, node_name: str, namespace: str = "", **kwargs):
+        super().__init__(node_name, namespace=namespace, **kwargs)
+        self.declare_parameter("config_file", "", ParameterDescriptor(
+            description="resolved mhmr config (YAML) written by the orchestrator; every node reads the same file"))
+        path = self.get_parameter("config_file").value
+        if not path:
+            raise ConfigError(f"{self.get_fully_qualified_name()}: parameter config_file is required")
+        self.cfg = read_yaml(path, what="config_file")
+        validate(self.cfg)
+        self.step_duration_s = float(self.cfg["world"]["step_duration_s"])
+        self._heartbeat = self.create_publisher(Heartbeat, names.HEARTBEAT, LATCHED_QOS)
+        # readiness polling must not wait on /clock, which only ticks once the episode runs
+        self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self.exit_code = 0
+        #: completed by finish(); spin_nodes shares one future among a process's nodes
+        self.finished: Future = Future()
+
+    def finish(self, code: int = 0) -> None:
+        """Ask the process to exit with ``code`` once this callback returns."""
+        self.exit_code = max(self.exit_code, code)
+        if not self.finished.done():
+            self.finished.set_result(code)
+
+    def wall_timer(self, period_s: float, callback: Callable[[], None]):
+        return self.create_timer(period_s, callback, clock=self.wall_clock)
+
+    def heartbeat(self, run: int, step: int, state: int) -> None:
+        msg = Heartbeat(node=self.get_fully_qualified_name(), run=run, step=step, state=state)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._heartbeat.publish(msg)
+
+    @staticmethod
+    def matched(requirements: Iterable[tuple[object, int]]) -> bool:
+        """True when each publisher has at least its count of matched subscribers."""
+        return all(pub.get_subscription_count() >= count for pub, count in requirements)
+
+
+def use_sim_time(node: Node) -> None:
+    if not node.has_parameter("use_sim_time"):
+        node.declare_parameter("use_sim_time", True)
+    node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+
+
+def spin_nodes(make_nodes: Callable[[], list[Node]], args: list[str] | None = None) -> int:
+    """Init rclpy, build the nodes, spin them on one EventsExecutor, shut down.
+
+    SPEC section 8: one EventsExecutor per process (measured ~3x faster than
+    the SingleThreadedExecutor multi-process, ~50x when nodes share a process).
+    """
+    from rclpy.experimental import EventsExecutor
+
+    # rclpy's own (C-level) handlers turn SIGINT and SIGTERM into a context
+    # shutdown that wakes the executor; a Python handler would never run while
+    # the main thread is inside the C++ executor, so install none
+    rclpy.init(args=args if args is not None else sys.argv)
+    nodes: list[Node] = []
+    code = 0
+    try:
+        nodes = make_nodes()
+        executor = EventsExecutor()
+        stop = Future()
+        for node in nodes:
+            if isinstance(node, TeamNode):
+                node.finished = stop  # any node's finish() ends the whole process
+            executor.add_node(node)
+        # A spin_once loop, not spin()/spin_until_future_complete(): with the
+        # Jazzy wheels' EventsExecutor those ignore context shutdown (so SIGTERM
+        # never ends them) and the latter busy-polls the future at ~90% CPU.
+        while rclpy.ok() and not stop.done():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        code = max([code] + [getattr(n, "exit_code", 0) for n in nodes])
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,229 @@
+"""World node: steps the world core in lockstep with the team (SPEC section 8).
+
+Per step k it publishes ``/world/state`` k, the outcomes of k-1 on
+``/world/task_outcomes``, every ``/<agent>/pose`` and ``/clock``; then waits for
+one ``/<agent>/action`` per active agent. An agent silent past
+``action_timeout_s`` WAITs this step; after ``lost_after`` missed steps in a row
+it is marked lost (its task is then released by the allocator).
+
+It runs ``runs`` episodes in a row on the same processes: before each it
+latches an EpisodeControl RESET and waits for every node's READY heartbeat.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from geometry_msgs.msg import PoseStamped
+from mhmr_interfaces.msg import AgentAction as AgentActionMsg
+from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, WorldState
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rosgraph_msgs.msg import Clock
+
+from mhmr_common import convert, names
+from mhmr_common.config import dump
+from mhmr_common.protocol import ActionKind, AgentAction
+from mhmr_common.ros_glue import (LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS, TeamNode,
+                                  sim_stamp, spin_nodes)
+from mhmr_common.team import build_team
+
+from .core import World
+
+
+class WorldNode(TeamNode):
+    def __init__(self):
+        super().__init__(names.WORLD_NODE)
+        self.declare_parameter("seed", 0, ParameterDescriptor(description="experiment seed"))
+        self.declare_parameter("first_run", 0, ParameterDescriptor(description="index of the first episode"))
+        self.declare_parameter("runs", 1, ParameterDescriptor(
+            description="episodes to run on these processes", integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)]))
+        self.declare_parameter("rate_hz", 0.0, ParameterDescriptor(
+            description="cap on steps per second; 0 = as fast as the barrier allows",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10000.0, step=0.0)]))
+        self.declare_parameter("action_timeout_s", 10.0, ParameterDescriptor(
+            description="wall time to wait for an agent's action before it WAITs this step",
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)]))
+        self.declare_parameter("lost_after", 3, ParameterDescriptor(
+            description="missed steps in a row after which an agent is marked lost",
+            integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)]))
+        self.declare_parameter("startup_timeout_s", 120.0, ParameterDescriptor(
+            description="wall time to wait for every node to be READY before an episode"))
+        self.declare_parameter("run_dir", "", ParameterDescriptor(description="where metrics_run<k>.json go"))
+        p = lambda name: self.get_parameter(name).value  # noqa: E731
+        self.seed, self.first_run, self.runs = int(p("seed")), int(p("first_run")), int(p("runs"))
+        self.rate_hz, self.action_timeout_s = float(p("rate_hz")), float(p("action_timeout_s"))
+        self.lost_after, self.startup_timeout_s = int(p("lost_after")), float(p("startup_timeout_s"))
+        self.run_dir = Path(p("run_dir")) if p("run_dir") else None
+
+        self.specs = build_team(self.cfg)
+        n = len(self.specs)
+        self.expected_nodes = {f"/{s.name}/{names.AGENT_NODE}" for s in self.specs} | {
+            f"/{names.TRUST_SERVER_NODE}", f"/{names.ALLOCATOR_NODE}"}
+        self.state_pub = self.create_publisher(WorldState, names.WORLD_STATE, STEP_QOS)
+        self.outcomes_pub = self.create_publisher(TaskOutcomes, names.TASK_OUTCOMES, STEP_QOS)
+        self.pois_pub = self.create_publisher(WorldState, names.WORLD_POIS, LATCHED_QOS)
+        self.control_pub = self.create_publisher(EpisodeControl, names.EPISODE_CONTROL, LATCHED_QOS)
+        self.metrics_pub = self.create_publisher(EpisodeMetrics, names.EPISODE_METRICS, LATCHED_QOS)
+        self.clock_pub = self.create_publisher(Clock, names.CLOCK, 10)
+        self.pose_pubs = [self.create_publisher(PoseStamped, names.agent_topic(s.name, names.AGENT_POSE), 10)
+                          for s in self.specs]
+        for spec in self.specs:
+            self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
+                                     self._on_action, STEP_QOS)
+        self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
+        # every node subscribes to state and control; the trust server to outcomes
+        self.required = [(self.state_pub, n + 2), (self.control_pub, n + 2), (self.outcomes_pub, 1)]
+
+        self.ready: dict[str, int] = {}
+        self.run = self.first_run
+        self.world: World | None = None
+        self.actions: dict[int, AgentAction] = {}
+        self.missed = [0] * n
+        self.deadline = 0.0
+        self.next_step_at = 0.0
+        self.waiting_since = time.monotonic()
+        self._start_run(self.run)
+        self.wall_timer(0.005, self._tick)
+
+    # ------------------------------------------------------------------ episode lifecycle
+    def _start_run(self, run: int) -> None:
+        self.run = run
+        self.world = None
+        self.waiting_since = time.monotonic()
+        msg = EpisodeControl(command=EpisodeControl.COMMAND_RESET, run=run, seed=self.seed, config_yaml=dump(self.cfg))
+        msg.header.stamp = sim_stamp(0, self.step_duration_s)
+        self.control_pub.publish(msg)
+        self.get_logger().info(f"run {run}: waiting for {len(self.expected_nodes)} nodes to be ready")
+
+    def _on_heartbeat(self, msg: Heartbeat) -> None:
+        if msg.state == STATE_READY:
+            self.ready[msg.node] = msg.run
+
+    def _all_ready(self) -> bool:
+        return (all(self.ready.get(node) == self.run for node in self.expected_nodes)
+                and self.matched(self.required))
+
+    def _begin_episode(self) -> None:
+        self.world = World(self.cfg, self.seed, self.run)
+        self.actions = {}
+        self.missed = [0] * len(self.specs)
+        stamp = sim_stamp(0, self.step_duration_s)
+        self.pois_pub.publish(convert.world_state_to_msg(self.world.snapshot(), self.specs, stamp))
+        self.heartbeat(self.run, 0, STATE_RUNNING)
+        self.get_logger().info(f"run {self.run}: all nodes ready, stepping")
+        self._publish_step(())
+
+    def _publish_step(self, outcomes) -> None:
+        """Outcomes of step k-1, then state k (the trust server needs both)."""
+        world = self.world
+        k = world.step
+        stamp = sim_stamp(k, self.step_duration_s)
+        self.clock_pub.publish(Clock(clock=stamp))
+        if k > 0:  # step 0 has no previous step to report on
+            self.outcomes_pub.publish(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp))
+        snapshot = world.snapshot()
+        self.state_pub.publish(convert.world_state_to_msg(snapshot, self.specs, stamp))
+        for spec, pub in zip(self.specs, self.pose_pubs):
+            pose = PoseStamped()
+            pose.header.stamp = stamp
+            pose.header.frame_id = names.MAP_FRAME
+            pose.pose.position.x, pose.pose.position.y = float(world.pos[spec.index, 0]), float(world.pos[spec.index, 1])
+            pose.pose.orientation.w = 1.0
+            pub.publish(pose)
+        if snapshot.done:
+            self._end_episode()
+            return
+        now = time.monotonic()
+        self.deadline = now + self.action_timeout_s
+        self.next_step_at = now + (1.0 / self.rate_hz if self.rate_hz > 0 else 0.0)
+
+    def _end_episode(self) -> None:
+        metrics = self.world.metrics()
+        row = {"model": self.cfg["trust"]["model"], "team": self.cfg["team"]["name"],
+               "terrain": self.cfg["terrain"]["name"], "run": self.run, "seed": self.seed, **metrics}
+        msg = EpisodeMetrics(run=self.run, seed=self.seed, model=row["model"], team=row["team"], terrain=row["terrain"],
+                             **metrics)
+        msg.header.stamp = sim_stamp(self.world.step, self.step_duration_s)
+        msg.header.frame_id = names.MAP_FRAME
+        self.metrics_pub.publish(msg)
+        if self.run_dir is not None:
+            path = self.run_dir / f"metrics_run{self.run}.json"
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(row))
+            os.replace(tmp, path)  # the orchestrator never reads half a file
+        self.get_logger().info(f"run {self.run}: done after {self.world.step} steps, "
+                               f"success rate {metrics['success_rate']:.2f}")
+        if self.run + 1 < self.first_run + self.runs:
+            self._start_run(self.run + 1)
+        else:
+            self.world = None
+            self.heartbeat(self.run, 0, STATE_DONE)
+            msg = EpisodeControl(command=EpisodeControl.COMMAND_STOP, run=self.run, seed=self.seed)
+            self.control_pub.publish(msg)
+            self.finish(0)
+
+    # ------------------------------------------------------------------ stepping
+    def _on_action(self, msg: AgentActionMsg) -> None:
+        world = self.world
+        if world is None or msg.run != self.run or msg.step != world.step or not 0 <= msg.agent < len(self.specs):
+            return  # stale, future or foreign: the barrier only counts this step's actions
+        if msg.agent_id != self.specs[msg.agent].name:
+            self.get_logger().warning(f"action for agent {msg.agent} claims to be {msg.agent_id!r}; ignored")
+            return
+        try:
+            self.actions[msg.agent] = convert.action_from_msg(msg)
+        except ValueError:
+            self.get_logger().warning(f"action from {msg.agent_id} has unknown action {msg.action}; treated as WAIT")
+        self._maybe_apply()
+
+    def _maybe_apply(self, timed_out: bool = False) -> None:
+        world = self.world
+        if world is None:
+            return
+        active = [i for i in range(len(self.specs)) if not world.lost[i]]
+        if not timed_out and any(i not in self.actions for i in active):
+            return
+        if time.monotonic() < self.next_step_at:
+            return  # rate cap: the tick applies it when the time comes
+        k = world.step
+        for i in active:
+            if i in self.actions:
+                self.missed[i] = 0
+            else:
+                self.missed[i] += 1
+                if self.missed[i] >= self.lost_after:
+                    self.get_logger().warning(f"{self.specs[i].name} missed {self.missed[i]} steps: marked lost")
+                    world.mark_lost(i)
+        actions = [self.actions.get(i, AgentAction(k, i, ActionKind.WAIT, int(world.target[i]))) for i in active]
+        self.actions = {}
+        outcomes = world.apply(actions)
+        self._publish_step(outcomes)
+
+    def _tick(self) -> None:
+        if self.finished.done():
+            return
+        if self.world is None:
+            if self._all_ready():
+                self._begin_episode()
+            elif time.monotonic() - self.waiting_since > self.startup_timeout_s:
+                missing = sorted(n for n in self.expected_nodes if self.ready.get(n) != self.run)
+                self.get_logger().error(f"run {self.run}: nodes not ready after {self.startup_timeout_s:.0f} s: "
+                                        f"{', '.join(missing) or 'publishers unmatched'}")
+                self.finish(3)
+            return
+        now = time.monotonic()
+        if now >= self.deadline:
+            self._maybe_apply(timed_out=True)
+        elif now >= self.next_step_at:
+            self._maybe_apply()
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(spin_nodes(lambda: [WorldNode()], args))
+
+
+if __name__ == "__main__":
+    main()
