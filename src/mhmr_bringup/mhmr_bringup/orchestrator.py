@@ -50,6 +50,9 @@ class Team:
     domain: int | None = None
     run_dir: Path | None = None
     world_params: dict = field(default_factory=dict)
+    #: further processes of the run, as (name, argv without --ros-args, fully
+    #: qualified node name the world must see READY or "" for none)
+    extra_children: list[tuple[str, list[str], str]] = field(default_factory=list)
     children: list[Child] = field(default_factory=list)
 
     def __post_init__(self):
@@ -84,6 +87,9 @@ class Team:
         logs = self.run_dir / "logs"
         world = {"seed": self.seed, "first_run": self.first_run, "runs": self.runs, "rate_hz": float(self.rate_hz),
                  "run_dir": str(self.run_dir), **self.world_params}
+        extra_ready = ",".join(node for _, _, node in self.extra_children if node)
+        if extra_ready:
+            world["extra_ready_nodes"] = extra_ready
         children = [
             Child("world", self._python("mhmr_world.node", self._ros_args(world, str(ros_dir / "world.yaml"), log_level="info")),
                   logs / "world.log"),
@@ -98,6 +104,8 @@ class Team:
         else:
             children += [Child(s.name, self._python("mhmr_agents.node", self._ros_args({}, remaps={"__ns": f"/{s.name}"})),
                                logs / f"{s.name}.log") for s in specs]
+        children += [Child(name, [*argv, *self._ros_args({})], logs / f"{name}.log")
+                     for name, argv, _ in self.extra_children]
         return children
 
     def start(self) -> None:

@@ -52,6 +52,9 @@ class WorldNode(TeamNode):
         self.declare_parameter("startup_timeout_s", 120.0, ParameterDescriptor(
             description="wall time to wait for every node to be READY before an episode"))
         self.declare_parameter("run_dir", "", ParameterDescriptor(description="where metrics_run<k>.json go"))
+        self.declare_parameter("extra_ready_nodes", "", ParameterDescriptor(
+            description="comma-separated fully qualified names of further nodes (e.g. /recorder) that must be "
+                        "READY before each episode"))
         p = lambda name: self.get_parameter(name).value  # noqa: E731
         self.seed, self.first_run, self.runs = int(p("seed")), int(p("first_run")), int(p("runs"))
         self.rate_hz, self.action_timeout_s = float(p("rate_hz")), float(p("action_timeout_s"))
@@ -61,7 +64,8 @@ class WorldNode(TeamNode):
         self.specs = build_team(self.cfg)
         n = len(self.specs)
         self.expected_nodes = {f"/{s.name}/{names.AGENT_NODE}" for s in self.specs} | {
-            f"/{names.TRUST_SERVER_NODE}", f"/{names.ALLOCATOR_NODE}"}
+            f"/{names.TRUST_SERVER_NODE}", f"/{names.ALLOCATOR_NODE}"} | {
+            n.strip() for n in str(p("extra_ready_nodes")).split(",") if n.strip()}
         self.state_pub = self.create_publisher(WorldState, names.WORLD_STATE, STEP_QOS)
         self.outcomes_pub = self.create_publisher(TaskOutcomes, names.TASK_OUTCOMES, STEP_QOS)
         self.pois_pub = self.create_publisher(WorldState, names.WORLD_POIS, LATCHED_QOS)
