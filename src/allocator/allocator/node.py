@@ -12,7 +12,7 @@ import sys
 from mhmr_interfaces.msg import Assignments, EpisodeControl, TrustState, WorldState
 
 from mhmr_common import convert, names
-from mhmr_common.ros_glue import LATCHED_QOS, STATE_READY, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import Allocator
@@ -29,7 +29,6 @@ class AllocatorNode(TeamNode):
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)
         self.core = Allocator(self.cfg, self.specs)
         self.run: int | None = None
-        self.ready_sent = False
         self.wall_timer(0.05, self._announce)
 
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -41,15 +40,16 @@ class AllocatorNode(TeamNode):
             self.states: dict[int, WorldState] = {}
             self.trust: dict[int, TrustState] = {}
             self.next_step = 0
-            self.ready_sent = False
+            self.new_run()
 
     def _announce(self) -> None:
-        if self.run is not None and not self.ready_sent and self.matched([(self.pub, len(self.specs))]):
-            self.heartbeat(self.run, 0, STATE_READY)
-            self.ready_sent = True
+        missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
+        missing += self.unmatched([(self.pub, len(self.specs))])
+        self.report_readiness(self.run, missing)
 
     def _on_state(self, msg: WorldState) -> None:
         if msg.run == self.run and not msg.done:
+            self.run_started = True
             self.states[msg.step] = msg
             self._advance()
 

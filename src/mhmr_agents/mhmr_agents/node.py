@@ -21,8 +21,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
 from mhmr_common.protocol import AttemptDecision
-from mhmr_common.ros_glue import (LATCHED_QOS, STATE_READY, STEP_QOS, TeamNode, sim_stamp, spin_nodes,
-                                  use_sim_time)
+from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import Decision, QAgent
@@ -57,7 +56,7 @@ class AgentNode(TeamNode):
         self.assignments: dict[int, int] = {}
         self.trust: dict[int, TrustState] = {}
         self.acted = -1
-        self.ready_sent = False
+        self.new_run()
 
     # ------------------------------------------------------------------ episode lifecycle
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -71,15 +70,16 @@ class AgentNode(TeamNode):
 
     def _announce(self) -> None:
         """READY once our action reaches the world and the trust server answers."""
-        if self.run is None or self.ready_sent:
-            return
-        if self.matched([(self.action_pub, 1)]) and self.client.service_is_ready():
-            self.heartbeat(self.run, 0, STATE_READY)
-            self.ready_sent = True
+        missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
+        missing += self.unmatched([(self.action_pub, 1)])
+        if not self.client.service_is_ready():
+            missing.append(f"service {names.SHOULD_ATTEMPT_TASK}")
+        self.report_readiness(self.run, missing)
 
     # ------------------------------------------------------------------ inputs of step k
     def _on_state(self, msg: WorldState) -> None:
         if msg.run == self.run and not msg.done:
+            self.run_started = True
             self.states[msg.step] = msg
             self._try_act(msg.step)
 

@@ -8,6 +8,8 @@ skills and start poses), so models are compared on common random numbers.
 """
 from __future__ import annotations
 
+import copy
+import json
 import os
 import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -44,7 +46,7 @@ def resolve_cells(models: Iterable[str], teams: Iterable[str], runs: int, carry_
 
 def run_cell(cell: Cell, seed: int, overrides: dict | None) -> list[dict]:
     """Worker entry point: the metric rows of one job."""
-    cfg = load_config(cell.team, cell.model, overrides)
+    cfg = _cached_config(cell.team, cell.model, overrides)
     rows, q_tables = [], None
     for run in cell.runs:
         result = run_episode(cfg, seed, run, q_tables=q_tables)
@@ -52,6 +54,19 @@ def run_cell(cell: Cell, seed: int, overrides: dict | None) -> list[dict]:
             q_tables = result.q_tables
         rows.append(result.row())
     return rows
+
+
+_CONFIG_CACHE: dict[tuple[str, str, str], dict] = {}
+
+
+def _cached_config(team: str, model: str, overrides: dict | None) -> dict:
+    """``load_config`` once per (team, model, overrides) in this process, a
+    fresh copy per call. Reading and validating the YAML files takes ~15 ms,
+    as long as a whole 2h2r episode, and a worker runs hundreds of jobs."""
+    key = (team, model, json.dumps(overrides, sort_keys=True, default=repr))
+    if key not in _CONFIG_CACHE:
+        _CONFIG_CACHE[key] = load_config(team, model, overrides)
+    return copy.deepcopy(_CONFIG_CACHE[key])
 
 
 def check_output_dir(out: Path) -> None:
@@ -72,20 +87,42 @@ def _write_atomic(path: Path, write: Callable[[Path], object]) -> None:
     os.replace(tmp, path)
 
 
-def run_sweep(models: list[str], teams: list[str], runs: int, seed: int, out: Path, jobs: int,
-              overrides: dict | None = None, progress: bool = True, figures: bool = True) -> list[dict]:
-    """Run the sweep and write every output file. Returns the per-run rows."""
-    from . import stats  # scipy only when a sweep runs
+def check_episode_setup(cfg: dict, seed: int, run: int = 0) -> None:
+    """Raise now the ConfigError that setting up an episode of ``cfg`` would
+    raise later (in a worker, after the output folder was prepared): the
+    parameters of every model section, used or not, so a typo is caught
+    whichever models run (checked by the trust server's model registry), and
+    the world of ``run`` (e.g. POIs too far apart to fit the map)."""
+    from mhmr_common.team import build_team
+    from mhmr_world.core import World
+    from trust_server.core import team_info
+    from trust_server.models import create_model
 
-    # validate everything up front: a bad model/team/config must not cost a sweep
+    team = team_info(cfg, build_team(cfg))
+    for name, params in cfg["models"].items():
+        create_model(name, params, team)
+    World(cfg, seed, run)
+
+
+def prepare_sweep(models: list[str], teams: list[str], overrides: dict | None, out: Path,
+                  seed: int | None = None) -> dict[str, dict]:
+    """Validate every (team, model) config, the set-up of an episode per team
+    and the output folder before any episode runs: a bad input must not cost a
+    sweep, nor touch the output folder. Returns a config per team."""
     base = {team: load_config(team, models[0], overrides) for team in teams}
     for team in teams:
         for model in models:
             load_config(team, model, overrides)
-    experiment = base[teams[0]]["experiment"]
-    carry_q = base[teams[0]]["agents"]["carry_q"]
+        check_episode_setup(base[team], base[team]["experiment"]["seed"] if seed is None else seed)
     check_output_dir(out)
+    return base
 
+
+def run_sweep(models: list[str], teams: list[str], runs: int, seed: int, out: Path, jobs: int,
+              overrides: dict | None = None, progress: bool = True, figures: bool = True) -> list[dict]:
+    """Run the sweep in-process and write every output file. Returns the per-run rows."""
+    base = prepare_sweep(models, teams, overrides, out, seed)
+    carry_q = base[teams[0]]["agents"]["carry_q"]
     cells = resolve_cells(models, teams, runs, carry_q)
     rows: list[dict] = []
     bar = _progress(total=len(models) * len(teams) * runs, enabled=progress)
@@ -102,6 +139,17 @@ def run_sweep(models: list[str], teams: list[str], runs: int, seed: int, out: Pa
                 rows.extend(cell_rows)
                 bar.update(len(cell_rows))
     bar.close()
+    write_sweep_outputs(rows, models, teams, runs, seed, out, base, overrides, figures)
+    return rows
+
+
+def write_sweep_outputs(rows: list[dict], models: list[str], teams: list[str], runs: int, seed: int, out: Path,
+                        base: dict[str, dict], overrides: dict | None, figures: bool) -> None:
+    """per_run.csv, summary.csv/.md, config.yaml and figures/ of a finished sweep
+    (either transport: the rows are the same)."""
+    from . import stats  # scipy only when a sweep runs
+
+    experiment = base[teams[0]]["experiment"]
     order = {(t, m): i for i, (t, m) in enumerate((t, m) for t in teams for m in models)}
     rows.sort(key=lambda r: (order[(r["team"], r["model"])], r["run"]))
 
@@ -117,7 +165,6 @@ def run_sweep(models: list[str], teams: list[str], runs: int, seed: int, out: Pa
         "# The exact resolved configuration of this sweep (trust.model varies by row).\n" + dump(resolved)))
     if figures:
         write_figures(rows, summary, models, teams, seed, out, overrides)
-    return rows
 
 
 def write_figures(rows: list[dict], summary: list[dict], models: list[str], teams: list[str], seed: int,

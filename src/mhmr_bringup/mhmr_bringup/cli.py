@@ -43,6 +43,24 @@ def _int_at_least(lo: int, name: str):
     return parse
 
 
+def _int_in_range(lo: int, hi: int, name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            shown = repr(text) if value is None else value
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{lo}, {hi}] (got {shown})")
+        return value
+    return parse
+
+
+#: seeds and run indices key the random streams (mhmr_common.rng): one 32-bit word each
+_MAX_KEY = 2**32 - 1
+_MAX_RUNS = 100000    # as experiment.runs in the config schema
+
+
 def _positive_float(name: str):
     def parse(text: str) -> float:
         try:
@@ -78,10 +96,7 @@ def _list_of(item, name: str):
 
 
 def _domain(text: str) -> int:
-    value = _int_at_least(0, "--domain")(text)
-    if value > 232:
-        raise argparse.ArgumentTypeError(f"--domain must be an integer in [0, 232] (got {value})")
-    return value
+    return _int_in_range(0, 232, "--domain")(text)
 
 
 # ---------------------------------------------------------------------------- parser
@@ -94,10 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="ros: every node its own ROS 2 process (default); batch: in-process")
     run.add_argument("--team", type=_team, default="2h2r")
     run.add_argument("--model", type=_model, default="ect")
-    run.add_argument("--seed", type=_int_at_least(0, "--seed"), default=0)
-    run.add_argument("--run", dest="first_run", type=_int_at_least(0, "--run"), default=0,
+    run.add_argument("--seed", type=_int_in_range(0, _MAX_KEY, "--seed"), default=0)
+    run.add_argument("--run", dest="first_run", type=_int_in_range(0, _MAX_KEY, "--run"), default=0,
                      help="index of the first run (episode); runs are numbered from here")
-    run.add_argument("--runs", type=_int_at_least(1, "--runs"), default=1)
+    run.add_argument("--runs", type=_int_in_range(1, _MAX_RUNS, "--runs"), default=1)
     run.add_argument("--layout", choices=("process", "single"), default="process",
                      help="ros mode: one process per agent (default) or all agents in one process")
     run.add_argument("--rate", type=_positive_float("--rate"), default=None,
@@ -111,13 +126,15 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--mode", choices=("batch", "ros"), default="batch")
     sweep.add_argument("--models", type=_list_of(_model, "--models"), default=None)
     sweep.add_argument("--teams", type=_list_of(_team, "--teams"), default=None)
-    sweep.add_argument("--runs", type=_int_at_least(1, "--runs"), default=None)
-    sweep.add_argument("--seed", type=_int_at_least(0, "--seed"), default=None)
+    sweep.add_argument("--runs", type=_int_in_range(1, _MAX_RUNS, "--runs"), default=None)
+    sweep.add_argument("--seed", type=_int_in_range(0, _MAX_KEY, "--seed"), default=None)
     sweep.add_argument("--jobs", type=_int_at_least(1, "--jobs"), default=os.cpu_count() or 1)
     sweep.add_argument("--out", required=True, help="output folder")
     sweep.add_argument("--config", default=None, help="YAML file overriding any default of config/")
     sweep.add_argument("--no-figures", action="store_true")
     sweep.add_argument("--no-progress", action="store_true")
+    sweep.add_argument("--layout", choices=("process", "single"), default="process",
+                       help="ros mode: one process per agent (default) or all agents in one process")
 
     from . import ros_tools
     ros_tools.add_parsers(sub, _domain, _positive_float, _int_at_least)
@@ -142,7 +159,11 @@ def cmd_run(args) -> int:
     from .batch import load_overrides
     overrides = load_overrides(args.config)
     from mhmr_common.config import load_config
+    from .batch import check_episode_setup
     cfg = load_config(args.team, args.model, overrides)  # validate before starting anything
+    if args.first_run + args.runs - 1 > _MAX_KEY:
+        raise UsageError(f"mhmr run: --run + --runs - 1 must be <= {_MAX_KEY} (got {args.first_run + args.runs - 1})")
+    check_episode_setup(cfg, args.seed, args.first_run)
     if args.mode == "batch":
         from .episode import run_episode
         rows = []
@@ -172,7 +193,8 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     if args.mode == "ros":
         from .orchestrator import run_sweep_ros
-        run_sweep_ros(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress)
+        run_sweep_ros(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress,
+                      figures=not args.no_figures, layout=args.layout)
     else:
         run_sweep(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress,
                   figures=not args.no_figures)

@@ -214,3 +214,38 @@ def run_team(cfg: dict, args) -> list[dict]:
         raise KeyboardInterrupt from None
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def run_sweep_ros(models: list[str], teams: list[str], runs: int, seed: int, out: Path, jobs: int,
+                  overrides: dict | None = None, progress: bool = True, figures: bool = True,
+                  layout: str = "process") -> list[dict]:
+    """``mhmr sweep --mode ros``: each (model, team) cell is one team of ROS
+    processes that runs all its episodes (reset between them, not relaunched);
+    up to ``jobs`` cells run at once, each on its own free domain. Writes the
+    same outputs as the batch sweep."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    from mhmr_common.config import load_config
+    from tqdm import tqdm
+
+    from .batch import prepare_sweep, write_sweep_outputs
+
+    base = prepare_sweep(models, teams, overrides, out)
+    cells = [(team, model) for team in teams for model in models]
+    bar = tqdm(total=len(cells) * runs, unit="episode", disable=not progress, dynamic_ncols=True, desc="sweep (ros)")
+    run_root = Path(out) / "ros_runs"
+
+    def run_cell(team: str, model: str) -> list[dict]:
+        cfg = load_config(team, model, overrides)
+        with Team(cfg, seed, 0, runs, layout, run_dir=run_root / f"{team}_{model}") as t:
+            return t.wait(on_episode=lambda _row: bar.update(1))
+
+    rows: list[dict] = []
+    # threads only wait on child processes here; the work is in the ROS processes
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futures = [pool.submit(run_cell, team, model) for team, model in cells]
+        for future in as_completed(futures):
+            rows.extend(future.result())
+    bar.close()
+    write_sweep_outputs(rows, models, teams, runs, seed, out, base, overrides, figures)
+    return rows

@@ -84,6 +84,46 @@ class TeamNode(Node):
         """True when each publisher has at least its count of matched subscribers."""
         return all(pub.get_subscription_count() >= count for pub, count in requirements)
 
+    READY_RESEND_S = 0.5
+
+    def new_run(self) -> None:
+        """A RESET arrived: readiness starts over for the new run."""
+        self.run_started = False
+        self._last_ready = None
+        self._waiting_since = None
+        self._said_why = False
+
+    def report_readiness(self, run: int | None, missing: list[str]) -> None:
+        """Call from a wall timer. READY goes out again every READY_RESEND_S
+        until the run's first state arrives: one latched sample is not always
+        delivered to a reader that matches late, a repeated one is."""
+        if getattr(self, "run_started", False) or run is None and not missing:
+            return
+        if missing:
+            self.not_ready_because(missing)
+            return
+        now = self.wall_clock.now().nanoseconds * 1e-9
+        if getattr(self, "_last_ready", None) is None or now - self._last_ready >= self.READY_RESEND_S:
+            self.heartbeat(run, 0, STATE_READY)
+            self._last_ready = now
+
+    def not_ready_because(self, missing: list[str]) -> None:
+        """Say once, after a while, what readiness still waits for (the first
+        thing to read when a run stalls before its first step)."""
+        if not missing:
+            return
+        now = self.wall_clock.now().nanoseconds * 1e-9
+        since = getattr(self, "_waiting_since", None)
+        if since is None:
+            self._waiting_since = now
+        elif now - since > 10.0 and not getattr(self, "_said_why", False):
+            self.get_logger().warning(f"not ready after 10 s, waiting for: {'; '.join(missing)}")
+            self._said_why = True
+
+    def unmatched(self, requirements: Iterable[tuple[object, int]]) -> list[str]:
+        return [f"{pub.topic_name} has {pub.get_subscription_count()}/{count} subscribers"
+                for pub, count in requirements if pub.get_subscription_count() < count]
+
 
 def use_sim_time(node: Node) -> None:
     if not node.has_parameter("use_sim_time"):
@@ -97,6 +137,9 @@ def spin_nodes(make_nodes: Callable[[], list[Node]], args: list[str] | None = No
     SPEC section 8: one EventsExecutor per process (measured ~3x faster than
     the SingleThreadedExecutor multi-process, ~50x when nodes share a process).
     """
+    import os
+
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
 
     # rclpy's own (C-level) handlers turn SIGINT and SIGTERM into a context
@@ -107,7 +150,7 @@ def spin_nodes(make_nodes: Callable[[], list[Node]], args: list[str] | None = No
     code = 0
     try:
         nodes = make_nodes()
-        executor = EventsExecutor()
+        executor = SingleThreadedExecutor() if os.environ.get("MHMR_EXECUTOR") == "single" else EventsExecutor()
         stop = Future()
         for node in nodes:
             if isinstance(node, TeamNode):

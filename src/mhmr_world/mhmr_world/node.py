@@ -97,6 +97,7 @@ class WorldNode(TeamNode):
         self.run = run
         self.world = None
         self.waiting_since = time.monotonic()
+        self.new_run()
         msg = EpisodeControl(command=EpisodeControl.COMMAND_RESET, run=run, seed=self.seed, config_yaml=dump(self.cfg))
         msg.header.stamp = sim_stamp(0, self.step_duration_s)
         self.control_pub.publish(msg)
@@ -212,10 +213,13 @@ class WorldNode(TeamNode):
         if self.world is None:
             if self._all_ready():
                 self._begin_episode()
-            elif time.monotonic() - self.waiting_since > self.startup_timeout_s:
-                missing = sorted(n for n in self.expected_nodes if self.ready.get(n) != self.run)
-                self.get_logger().error(f"run {self.run}: nodes not ready after {self.startup_timeout_s:.0f} s: "
-                                        f"{', '.join(missing) or 'publishers unmatched'}")
+                return
+            missing = [f"READY from {n}" for n in sorted(self.expected_nodes) if self.ready.get(n) != self.run]
+            missing += self.unmatched(self.required)
+            self.not_ready_because(missing)
+            if time.monotonic() - self.waiting_since > self.startup_timeout_s:
+                self.get_logger().error(f"run {self.run}: not ready after {self.startup_timeout_s:.0f} s, "
+                                        f"waiting for: {'; '.join(missing)}")
                 self.finish(3)
             return
         now = time.monotonic()

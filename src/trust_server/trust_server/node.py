@@ -19,7 +19,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mhmr_common import convert, names
-from mhmr_common.ros_glue import LATCHED_QOS, STATE_READY, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import TrustServerCore
@@ -40,7 +40,6 @@ class TrustServerNode(TeamNode):
         self.create_service(ShouldAttemptTask, names.SHOULD_ATTEMPT_TASK, self._on_should_attempt)
         self.core: TrustServerCore | None = None
         self.run: int | None = None
-        self.ready_sent = False
         self.wall_timer(0.05, self._announce)
 
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -53,16 +52,17 @@ class TrustServerNode(TeamNode):
             self.next_step = 0              # the step whose trust we publish next
             self.states: dict[int, WorldState] = {}
             self.outcomes: dict[int, TaskOutcomes] = {}
-            self.ready_sent = False
+            self.new_run()
 
     def _announce(self) -> None:
         # every agent and the allocator read /trust/state
-        if self.run is not None and not self.ready_sent and self.matched([(self.state_pub, len(self.specs) + 1)]):
-            self.heartbeat(self.run, 0, STATE_READY)
-            self.ready_sent = True
+        missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
+        missing += self.unmatched([(self.state_pub, len(self.specs) + 1)])
+        self.report_readiness(self.run, missing)
 
     def _on_state(self, msg: WorldState) -> None:
         if msg.run == self.run:
+            self.run_started = True
             self.states[msg.step] = msg
             self._advance()
 
