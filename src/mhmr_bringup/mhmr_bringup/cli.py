@@ -15,6 +15,7 @@ from pathlib import Path
 
 from mhmr_common.config import MODEL_NAMES, TEAMS_DIR, ConfigError, available
 
+from . import viz_cli
 from .orchestrator import TeamError
 
 EXIT_FAILURE = 1
@@ -121,6 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", default=None, help="YAML file overriding any default of config/")
     run.add_argument("--json", action="store_true", help="print metrics as JSON")
     run.add_argument("--run-dir", default=None, help="ros mode: where logs and state go (default: a temp dir)")
+    viz_cli.run_options(run)
 
     sweep = sub.add_parser("sweep", help="the paper's experiment: models x teams x runs")
     sweep.add_argument("--mode", choices=("batch", "ros"), default="batch")
@@ -136,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--layout", choices=("process", "single"), default="process",
                        help="ros mode: one process per agent (default) or all agents in one process")
 
+    viz_cli.add_parsers(sub)
     from . import ros_tools
     ros_tools.add_parsers(sub, _domain, _positive_float, _int_at_least)
     return parser
@@ -159,10 +162,11 @@ def cmd_run(args) -> int:
     from .batch import load_overrides
     overrides = load_overrides(args.config)
     from mhmr_common.config import load_config
-    from .batch import check_episode_setup
     cfg = load_config(args.team, args.model, overrides)  # validate before starting anything
+    viz_cli.check_run_options(args)
     if args.first_run + args.runs - 1 > _MAX_KEY:
         raise UsageError(f"mhmr run: --run + --runs - 1 must be <= {_MAX_KEY} (got {args.first_run + args.runs - 1})")
+    from .batch import check_episode_setup
     check_episode_setup(cfg, args.seed, args.first_run)
     if args.mode == "batch":
         from .episode import run_episode
@@ -208,7 +212,7 @@ def _inspect(args) -> int:
     return ros_tools.COMMANDS[args.command](args)
 
 
-COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}}
+COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}, **viz_cli.COMMANDS}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -202,14 +202,18 @@ def _raise_terminate(*_):
 
 def run_team(cfg: dict, args) -> list[dict]:
     """``mhmr run`` in ros mode: start, run every episode, stop."""
+    from .viz_cli import extra_children_for, let_extra_children_finish
+
     previous = signal.signal(signal.SIGTERM, _raise_terminate)
     team = Team(cfg, args.seed, args.first_run, args.runs, args.layout, args.rate or 0.0, args.domain,
-                args.run_dir)
+                args.run_dir, extra_children=extra_children_for(args, cfg))
     print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
           f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
     try:
         with team:
-            return team.wait()
+            rows = team.wait()
+            let_extra_children_finish(team)  # the recorder closes its file on STOP
+            return rows
     except _Terminate:
         raise KeyboardInterrupt from None
     finally:

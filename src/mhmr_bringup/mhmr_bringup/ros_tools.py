@@ -49,6 +49,18 @@ class Session:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=min(0.1, max(0.0, end - time.monotonic())))
 
+    def settle(self, snapshot, quiet_s: float = 1.0, max_s: float = 10.0):
+        """Keep discovering until ``snapshot()`` stops changing for ``quiet_s``
+        (node names arrive later than topics), at most ``max_s``; return it."""
+        last, since = snapshot(), time.monotonic()
+        end = time.monotonic() + max_s
+        while time.monotonic() < end and time.monotonic() - since < quiet_s:
+            self.spin(0.1)
+            now = snapshot()
+            if now != last:
+                last, since = now, time.monotonic()
+        return last
+
     def close(self) -> None:
         self.node.destroy_node()
         self.rclpy.try_shutdown()
@@ -73,8 +85,10 @@ def to_plain(msg: Any) -> Any:
     """A message as plain dicts/lists/numbers, for YAML or JSON output."""
     if hasattr(msg, "get_fields_and_field_types"):
         return {field: to_plain(getattr(msg, field)) for field in msg.get_fields_and_field_types()}
-    if isinstance(msg, (list, tuple)) or type(msg).__name__ == "ndarray" or type(msg).__name__ == "array":
+    if isinstance(msg, (list, tuple)) or type(msg).__name__ in ("ndarray", "array"):
         return [to_plain(v) for v in msg]
+    if type(msg).__module__ == "numpy":  # fixed-size arrays hold numpy scalars
+        msg = msg.item()
     if isinstance(msg, bytes):
         return list(msg)
     if isinstance(msg, float) and not math.isfinite(msg):
@@ -82,8 +96,13 @@ def to_plain(msg: Any) -> Any:
     return msg
 
 
-def _topic_type(session: Session, topic: str) -> str:
+def _topic_type(session: Session, topic: str, patience_s: float = 10.0) -> str:
+    """The topic's type, once discovery has found it (give it ``patience_s``)."""
+    end = time.monotonic() + patience_s
     types = dict(session.node.get_topic_names_and_types())
+    while topic not in types and time.monotonic() < end:
+        session.spin(0.1)
+        types = dict(session.node.get_topic_names_and_types())
     if topic not in types:
         known = ", ".join(sorted(types)) or "none"
         raise ConfigError(f"topic {topic!r} is not on this domain (found: {known})")
@@ -103,7 +122,7 @@ def _qos_for(session: Session, topic: str):
 
 def cmd_topics(args) -> int:
     with Session(args.domain, args.wait) as s:
-        for name, types in sorted(s.node.get_topic_names_and_types()):
+        for name, types in s.settle(lambda: sorted(s.node.get_topic_names_and_types())):
             print(f"{name}  [{', '.join(types)}]  publishers {s.node.count_publishers(name)}  "
                   f"subscribers {s.node.count_subscribers(name)}")
     return 0
@@ -112,7 +131,8 @@ def cmd_topics(args) -> int:
 def cmd_nodes(args) -> int:
     with Session(args.domain, args.wait) as s:
         me = s.node.get_name()
-        for name, namespace in sorted(s.node.get_node_names_and_namespaces(), key=lambda t: (t[1], t[0])):
+        found = s.settle(lambda: sorted(s.node.get_node_names_and_namespaces(), key=lambda t: (t[1], t[0])))
+        for name, namespace in found:
             if name != me:
                 print(f"{namespace.rstrip('/')}/{name}")
     return 0
@@ -183,6 +203,10 @@ def cmd_call(args) -> int:
         raise ConfigError(f"call: request {args.values!r} is not valid YAML, e.g. '{{agent_id: uav_1, poi_id: 3}}'") from None
     with Session(args.domain, args.wait) as s:
         services = dict(s.node.get_service_names_and_types())
+        end = time.monotonic() + 10.0
+        while args.service not in services and time.monotonic() < end:
+            s.spin(0.1)
+            services = dict(s.node.get_service_names_and_types())
         if args.service not in services:
             raise ConfigError(f"service {args.service!r} is not on this domain (found: {', '.join(sorted(services)) or 'none'})")
         srv_type = import_type(services[args.service][0])

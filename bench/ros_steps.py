@@ -1,0 +1,146 @@
+#!/usr/bin/env python3
+"""Steps per second of a real 10H-10R team against a bare lockstep barrier.
+
+Measured side by side in one run, on this machine:
+
+- the real system (world, trust server, allocator, 20 agents) for one episode,
+  in both layouts (``process``: a process per agent; ``single``: all agents in
+  one process), timed from the world's "stepping" to its "done" log line;
+- a bare barrier with the same process layout and executor: a ticker
+  publishes step k, N echo nodes answer k, the ticker waits for all N answers,
+  and nothing else happens.
+
+It prints steps/s of each and the ratio real / bare (target: >= 0.5).
+
+    scripts/mhmr-env python bench/ros_steps.py [--team 10h10r] [--steps 300]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from mhmr_bringup.orchestrator import Team, _signal_group
+from mhmr_common.config import load_config
+from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
+from mhmr_common.team import build_team
+
+BARRIER = r'''
+import os, sys, time
+import rclpy
+from rclpy.experimental import EventsExecutor
+from std_msgs.msg import UInt32
+from mhmr_common.ros_glue import STEP_QOS
+
+role, count, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+names = sys.argv[4].split(",") if len(sys.argv) > 4 else []
+rclpy.init()
+executor = EventsExecutor()
+if role == "ticker":
+    node = rclpy.create_node("bare_ticker")
+    tick = node.create_publisher(UInt32, "/bare/tick", STEP_QOS)
+    got = {}
+    def on_reply(msg, i):
+        got.setdefault(msg.data, set()).add(i)
+    subs = [node.create_subscription(UInt32, f"/bare/reply_{i}", lambda m, i=i: on_reply(m, i), STEP_QOS)
+            for i in range(count)]
+    executor.add_node(node)
+    while tick.get_subscription_count() < count or any(s.get_publisher_count() < 1 for s in subs):
+        executor.spin_once(timeout_sec=0.05)
+    time.sleep(1.0)  # let every echo finish matching its reply writer
+    start = time.monotonic()
+    for k in range(steps):
+        tick.publish(UInt32(data=k))
+        while len(got.get(k, ())) < count:
+            executor.spin_once(timeout_sec=1.0)
+    print(f"BARE {steps / (time.monotonic() - start):.3f}", flush=True)
+    os._exit(0)
+else:
+    nodes = []
+    for i in [int(n) for n in names]:
+        node = rclpy.create_node(f"bare_echo_{i}")
+        pub = node.create_publisher(UInt32, f"/bare/reply_{i}", STEP_QOS)
+        node.create_subscription(UInt32, "/bare/tick", lambda m, p=pub: p.publish(UInt32(data=m.data)), STEP_QOS)
+        executor.add_node(node)
+        nodes.append(node)
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+'''
+
+
+def bare_barrier(n_agents: int, layout: str, steps: int, workdir: Path) -> float:
+    """Steps/s of the bare barrier with ``n_agents`` echo nodes."""
+    script = workdir / "barrier.py"
+    script.write_text(BARRIER)
+    domain = free_domain_id()
+    env = child_environment(domain)
+    procs = []
+    try:
+        groups = [[i] for i in range(n_agents)] if layout == "process" else [list(range(n_agents))]
+        for group in groups:
+            procs.append(subprocess.Popen([sys.executable, str(script), "echo", str(n_agents), str(steps),
+                                           ",".join(map(str, group))], env=env, start_new_session=True,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        ticker = subprocess.run([sys.executable, str(script), "ticker", str(n_agents), str(steps)], env=env,
+                                capture_output=True, text=True, timeout=600)
+        line = next(l for l in ticker.stdout.splitlines() if l.startswith("BARE "))
+        return float(line.split()[1])
+    finally:
+        for p in procs:
+            _signal_group(p, 2)
+        for p in procs:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                _signal_group(p, 9)
+                p.wait()
+        release_domain_id(domain)
+
+
+_STAMP = re.compile(r"\[(\d+\.\d+)\] \[world\]: run 0: (all nodes ready, stepping|done after (\d+) steps)")
+
+
+def real_team(team: str, model: str, layout: str, steps: int, workdir: Path) -> float:
+    """Steps/s of one real episode of ``steps`` steps (POIs made unreachable
+    in time is not needed: max_steps caps it and the log gives the count)."""
+    cfg = load_config(team, model, overrides={"world": {"max_steps": steps}})
+    run_dir = workdir / f"team_{layout}"
+    with Team(cfg, seed=1, runs=1, layout=layout, run_dir=run_dir) as t:
+        t.wait(timeout_s=900)
+    start = done = None
+    count = 0
+    for line in (run_dir / "logs" / "world.log").read_text().splitlines():
+        m = _STAMP.search(line)
+        if m and m.group(2).startswith("all"):
+            start = float(m.group(1))
+        elif m:
+            done, count = float(m.group(1)), int(m.group(3))
+    return count / (done - start)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--team", default="10h10r")
+    parser.add_argument("--model", default="ect")
+    parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--layouts", default="process,single")
+    args = parser.parse_args()
+    n_agents = len(build_team(load_config(args.team, args.model)))
+    print(f"team {args.team} ({n_agents} agents), model {args.model}, {args.steps} steps, "
+          f"{os.cpu_count()} cores, executor EventsExecutor")
+    with tempfile.TemporaryDirectory(prefix="mhmr-bench-") as tmp:
+        for layout in args.layouts.split(","):
+            bare = bare_barrier(n_agents, layout, args.steps, Path(tmp))
+            real = real_team(args.team, args.model, layout, args.steps, Path(tmp))
+            print(f"layout {layout:7s}  real {real:8.1f} steps/s   bare barrier {bare:8.1f} steps/s   "
+                  f"ratio real/bare {real / bare:.2f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""mhmr topics / nodes / echo / hz / call against a running team (no ros2cli)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from mhmr_bringup.orchestrator import Team
+from mhmr_common.config import load_config
+
+
+@pytest.fixture(scope="module")
+def team(tmp_path_factory):
+    cfg = load_config("2h2r", "ect", overrides={"world": {"max_steps": 2000}})
+    # slow enough to outlive every command of this module
+    with Team(cfg, seed=2, runs=1, rate_hz=20.0, run_dir=tmp_path_factory.mktemp("inspect")) as t:
+        yield t
+
+
+def mhmr(team, *args, timeout=120):
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    return subprocess.run([sys.executable, "-m", "mhmr_bringup.cli", *args, "--domain", str(team.domain)],
+                          env=env, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.timeout(200)
+def test_topics_and_nodes(team):
+    topics = mhmr(team, "topics", "--wait", "3")
+    assert topics.returncode == 0, topics.stderr
+    for name in ("/world/state", "/trust/state", "/allocator/assignments", "/human_1/pose"):
+        assert any(line.startswith(name + "  [") for line in topics.stdout.splitlines()), topics.stdout
+    nodes = mhmr(team, "nodes", "--wait", "3")
+    assert nodes.returncode == 0, nodes.stderr
+    listed = set(nodes.stdout.split())
+    assert {"/world", "/trust_server", "/allocator", "/human_1/agent", "/uav_1/agent"} <= listed
+
+
+@pytest.mark.timeout(200)
+def test_echo_once_json_and_latched(team):
+    echo = mhmr(team, "echo", "/trust/state", "--once", "--json", "--timeout", "60")
+    assert echo.returncode == 0, echo.stderr
+    msg = json.loads(echo.stdout.strip().splitlines()[-1])
+    assert msg["model"] == "ect" and [e["agent_id"] for e in msg["estimates"]][:2] == ["human_1", "human_2"]
+    # /world/pois is latched: a late subscriber still gets it
+    pois = mhmr(team, "echo", "/world/pois", "--once", "--timeout", "60")
+    assert pois.returncode == 0, pois.stderr
+    assert len(yaml.safe_load(pois.stdout.split("\n---")[0])["pois"]) == 10
+
+
+@pytest.mark.timeout(200)
+def test_hz_measures_the_step_rate(team):
+    hz = mhmr(team, "hz", "/world/state", "--duration", "4")
+    assert hz.returncode == 0, hz.stderr
+    rate = float(hz.stdout.split("average rate ")[1].split(" Hz")[0])
+    assert 5.0 < rate < 40.0, hz.stdout  # capped at 20 steps/s; loose: the machine is shared
+
+
+@pytest.mark.timeout(200)
+def test_call_should_attempt_task(team):
+    call = mhmr(team, "call", "/trust_server/should_attempt_task", "{agent_id: uav_1, poi_id: 3}")
+    assert call.returncode == 0, call.stderr
+    reply = yaml.safe_load(call.stdout)
+    assert set(reply) == {"attempt", "trust", "threshold", "reason", "better_agent", "errors"}
+    assert reply["attempt"] is False and reply["reason"]  # step 0 is stale by now: refused, with the reason
+    bad = mhmr(team, "call", "/trust_server/should_attempt_task", "{agent: uav_1}")
+    assert bad.returncode == 2 and "unknown field 'agent'" in bad.stderr and "agent_id" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.timeout(120)
+def test_unknown_topic_is_a_clear_error(team):
+    echo = mhmr(team, "echo", "/no/such/topic", "--once", "--wait", "2")
+    assert echo.returncode == 2
+    assert "/no/such/topic" in echo.stderr and "Traceback" not in echo.stderr

@@ -1,0 +1,53 @@
+"""Parity: a team of ROS 2 processes gives exactly the batch engine's metrics.
+
+This is the main test of the distributed system (SPEC section 2). Every one of
+the seven models on 2H-2R and one on 5H-5R run as real processes, in both
+layouts, and must reproduce the in-process episode to the last bit. One case
+runs two episodes on the same processes, which checks the reset between runs.
+"""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mhmr_bringup.episode import run_episode
+from mhmr_bringup.orchestrator import Team
+from mhmr_common.config import MODEL_NAMES, load_config
+
+SEED = 11
+EPISODE_TIMEOUT_S = 240.0
+
+
+def batch_rows(team: str, model: str, runs: int) -> list[dict]:
+    cfg = load_config(team, model)
+    return [run_episode(cfg, SEED, run).row() for run in range(runs)]
+
+
+def ros_rows(team: str, model: str, layout: str, runs: int, run_dir) -> list[dict]:
+    cfg = load_config(team, model)
+    with Team(cfg, SEED, 0, runs, layout, run_dir=run_dir) as t:
+        return t.wait(timeout_s=EPISODE_TIMEOUT_S * runs)
+
+
+def assert_identical(ros: dict, batch: dict) -> None:
+    assert set(ros) == set(batch)
+    differing = {k: (ros[k], batch[k]) for k in batch
+                 if not (ros[k] == batch[k] or (isinstance(ros[k], float) and math.isnan(ros[k])
+                                                and math.isnan(batch[k])))}
+    assert not differing, f"ROS vs batch differ: {differing}"
+
+
+CASES = [("2h2r", model, layout, 1) for model in MODEL_NAMES for layout in ("process", "single")]
+CASES[CASES.index(("2h2r", "ect", "process", 1))] = ("2h2r", "ect", "process", 2)
+CASES += [("5h5r", "ect", "process", 1), ("5h5r", "ect", "single", 1)]
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("team,model,layout,runs", CASES, ids=[f"{t}-{m}-{l}-x{r}" for t, m, l, r in CASES])
+def test_ros_team_reproduces_batch_metrics(team, model, layout, runs, tmp_path):
+    ros = ros_rows(team, model, layout, runs, tmp_path / "run")
+    batch = batch_rows(team, model, runs)
+    assert [r["run"] for r in ros] == list(range(runs))
+    for r, b in zip(ros, batch):
+        assert_identical(r, b)
