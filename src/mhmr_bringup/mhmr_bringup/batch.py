@@ -15,11 +15,15 @@ import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable
 
 from mhmr_common.config import ConfigError, dump, load_config
 
-from .episode import EpisodeResult, run_episode
+if TYPE_CHECKING:
+    from .episode import EpisodeResult
+
+# The cores (numpy, scipy) are imported where episodes run, not here, so that
+# the CLI rejects a bad argument or config in a fraction of a second.
 
 
 @dataclass(frozen=True)
@@ -46,6 +50,7 @@ def resolve_cells(models: Iterable[str], teams: Iterable[str], runs: int, carry_
 
 def run_cell(cell: Cell, seed: int, overrides: dict | None) -> list[dict]:
     """Worker entry point: the metric rows of one job."""
+    from .episode import run_episode
     cfg = _cached_config(cell.team, cell.model, overrides)
     rows, q_tables = [], None
     for run in cell.runs:
@@ -121,6 +126,7 @@ def prepare_sweep(models: list[str], teams: list[str], overrides: dict | None, o
 def run_sweep(models: list[str], teams: list[str], runs: int, seed: int, out: Path, jobs: int,
               overrides: dict | None = None, progress: bool = True, figures: bool = True) -> list[dict]:
     """Run the sweep in-process and write every output file. Returns the per-run rows."""
+    from . import episode  # noqa: F401  (loaded before the pool forks: workers inherit the cores)
     base = prepare_sweep(models, teams, overrides, out, seed)
     carry_q = base[teams[0]]["agents"]["carry_q"]
     cells = resolve_cells(models, teams, runs, carry_q)
@@ -173,6 +179,7 @@ def write_figures(rows: list[dict], summary: list[dict], models: list[str], team
     (run 0 of the most elaborate model on the largest team) trust over time and
     the trajectory map. The traced run is re-run: episodes are deterministic."""
     from . import plots
+    from .episode import run_episode
 
     fig_dir = out / "figures"
     paths = [plots.plot_metric_bars(summary, "success_rate", fig_dir / "success_rate.png",
@@ -199,6 +206,7 @@ def _progress(total: int, enabled: bool):
 
 
 def single_episode(team: str, model: str, seed: int, run: int, overrides: dict | None = None) -> EpisodeResult:
+    from .episode import run_episode
     return run_episode(load_config(team, model, overrides), seed, run)
 
 

@@ -121,17 +121,25 @@ def load_config(team: str | None = None, model: str | None = None,
     unknown = sorted(set(user) - set(SCHEMA) - {"team", "terrain", "models"})
     if unknown:
         raise ConfigError(f"config: unknown section '{unknown[0]}' (allowed: {', '.join(sorted(set(SCHEMA) | {'team', 'terrain', 'models'}))})")
-    team_name = team or (user.get("team") or {}).get("name") or "2h2r"
+    for section, value in user.items():
+        # checked here, not only in validate(): team and terrain are read before the merge
+        if not isinstance(value, dict):
+            raise ConfigError(f"config: {section} must be a mapping (got {_fmt(value)})")
     teams = available(TEAMS_DIR, root)
+    user_team = user.get("team", {}).get("name")
+    if user_team is not None and user_team not in teams:
+        raise ConfigError(f"config: team.name: unknown team {_fmt(user_team)} (allowed: {', '.join(teams)})")
+    team_name = team or user_team or "2h2r"
     if team_name not in teams:
         raise ConfigError(f"team: unknown team '{team_name}' (allowed: {', '.join(teams)})")
     cfg = deep_merge(cfg, read_yaml(root / TEAMS_DIR / f"{team_name}.yaml"))
-    terrain_name = (user.get("team") or {}).get("terrain") or (user.get("terrain") or {}).get("name") or cfg["team"]["terrain"]
+    terrain_name = user.get("team", {}).get("terrain") or user.get("terrain", {}).get("name") or cfg["team"]["terrain"]
     terrains = available(TERRAINS_DIR, root)
     if terrain_name not in terrains:
         raise ConfigError(f"team.terrain: unknown terrain '{terrain_name}' (allowed: {', '.join(terrains)})")
     cfg = deep_merge(cfg, read_yaml(root / TERRAINS_DIR / f"{terrain_name}.yaml"))
     cfg = deep_merge(cfg, user)
+    cfg["team"]["name"] = team_name          # an explicit team (--team) wins over the file's team.name
     cfg["team"]["terrain"] = terrain_name
     cfg["terrain"]["name"] = terrain_name
     if model is not None:
@@ -285,16 +293,18 @@ def validate(cfg: dict, root: Path | None = None) -> None:
     if not isinstance(exp_teams, list) or not exp_teams or any(t not in teams for t in exp_teams):
         raise ConfigError(f"config: experiment.teams must be a non-empty list of {', '.join(teams)} (got {_fmt(exp_teams)})")
     if cfg["team"]["humans"] + cfg["team"]["robots"] < 1:
-        raise ConfigError("config: team must have at least one agent (humans + robots >= 1)")
+        raise ConfigError(f"config: team.humans + team.robots must be >= 1 "
+                          f"(got {cfg['team']['humans']} + {cfg['team']['robots']})")
     terrain = cfg["terrain"]
     if terrain["obstacle_fraction"] > 0:
         for key in ("obstacle_min_side_m", "obstacle_max_side_m"):
             if key not in terrain:
                 raise ConfigError(f"config: missing key terrain.{key} (needed when obstacle_fraction > 0)")
         if terrain["obstacle_min_side_m"] > terrain["obstacle_max_side_m"]:
-            raise ConfigError("config: terrain.obstacle_min_side_m must be <= terrain.obstacle_max_side_m")
+            raise ConfigError(f"config: terrain.obstacle_min_side_m must be <= terrain.obstacle_max_side_m = "
+                              f"{terrain['obstacle_max_side_m']} (got {terrain['obstacle_min_side_m']})")
     if not isinstance(cfg.get("models"), dict):
-        raise ConfigError("config: models must be a mapping of model name -> parameters")
+        raise ConfigError(f"config: models must be a mapping of model name -> parameters (got {_fmt(cfg.get('models'))})")
     unknown_models = sorted(set(cfg["models"]) - set(MODEL_NAMES))
     if unknown_models:
         raise ConfigError(f"config: unknown model section models.{unknown_models[0]} (allowed: {', '.join(MODEL_NAMES)})")

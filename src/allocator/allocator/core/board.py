@@ -35,6 +35,8 @@ from .policies import get_policy
 
 NO_POI = -1
 STATE_VERSION = 1
+#: events that end an agent's claim (see the module docstring)
+_RELEASING_EVENTS = frozenset({Event.REFUSED, Event.FAILED, Event.SUCCEEDED})
 
 
 class TaskBoard:
@@ -89,15 +91,13 @@ class TaskBoard:
         pois = {poi.id: poi for poi in snapshot.pois}
         for state in snapshot.agents:
             agent = state.index
-            event_poi = state.last_event_poi if state.last_event_poi >= 0 else self.claim_of(agent)
-            if state.last_event == Event.REFUSED:
+            if state.last_event in _RELEASING_EVENTS:       # most agents have none: skip them cheaply
+                event_poi = state.last_event_poi if state.last_event_poi >= 0 else self.claim_of(agent)
                 self.release(agent)
-                self.block(agent, event_poi, step, refusal_cooldown_steps)
-            elif state.last_event == Event.FAILED:
-                self.release(agent)
-                self.block(agent, event_poi, step, failure_cooldown_steps)
-            elif state.last_event == Event.SUCCEEDED:
-                self.release(agent)
+                if state.last_event == Event.REFUSED:
+                    self.block(agent, event_poi, step, refusal_cooldown_steps)
+                elif state.last_event == Event.FAILED:
+                    self.block(agent, event_poi, step, failure_cooldown_steps)
             if state.lost:
                 self.release(agent)
         # Performing agents keep (or take) the POI they are working on.
@@ -148,6 +148,7 @@ class Allocator:
         self._run: int | None = None
         self._last_step: int | None = None
         self._board_before_last_step: dict | None = None
+        self._checked: tuple[np.ndarray | None, np.ndarray | None] = (None, None)  # (read-only table, its array)
 
     def reset(self) -> None:
         """Forget every claim and block (a new episode)."""
@@ -166,6 +167,7 @@ class Allocator:
         """
         self._check_snapshot(snapshot)
         trust = self._trust_array(trust_table)
+        step = snapshot.step
         if self._run is not None and snapshot.run != self._run:
             self.reset()
         if self._last_step is not None and snapshot.step == self._last_step:
@@ -181,20 +183,21 @@ class Allocator:
 
         board = self.board
         board.apply_events(snapshot, self.refusal_cooldown_steps, self.failure_cooldown_steps)
-        free = [state.index for state in snapshot.agents if not state.lost and board.claim_of(state.index) == NO_POI]
-        claimed = set(board.claims.values())
-        candidates = [poi for poi in sorted(snapshot.pois, key=lambda p: p.id)
-                      if not poi.done and poi.performer < 0 and poi.id not in claimed]
+        claims = board.claims
+        free = [state.index for state in snapshot.agents if not state.lost and claims.get(state.index, NO_POI) == NO_POI]
+        candidates = []
+        if free:                           # usually every POI is claimed and nobody is free: skip the work
+            claimed = set(claims.values())
+            candidates = [poi for poi in sorted(snapshot.pois, key=lambda p: p.id)
+                          if not poi.done and poi.performer < 0 and poi.id not in claimed]
         if free and candidates:
-            step = snapshot.step
             choice = self.policy(
                 free=free, candidates=candidates, snapshot=snapshot, specs=self.agents, trust=trust,
                 is_blocked=lambda agent, poi_id: board.is_blocked(agent, poi_id, step),
                 ground_speed_factor=self.ground_speed_factor, min_travel_time_s=self.min_travel_time_s)
             for agent, poi_id in sorted(choice.items()):
                 board.claim(agent, poi_id)
-        return tuple(Assignment(step=snapshot.step, agent=spec.index, poi_id=board.claim_of(spec.index))
-                     for spec in self.agents)
+        return tuple(Assignment(step, agent, claims.get(agent, NO_POI)) for agent in range(len(self.agents)))
 
     # ------------------------------------------------------------------ state
 
@@ -235,10 +238,23 @@ class Allocator:
         shape = (len(self.agents), len(ATTRIBUTES), len(COMPLEXITIES))
         if trust_table is None:
             return np.full(shape, 0.5)
+        if trust_table is self._checked[0]:
+            return self._checked[1]
+        if isinstance(trust_table, np.ndarray) and not trust_table.flags.writeable:
+            # a read-only table (the trust server's, rebuilt only after an
+            # update) cannot change: check and clip it once, not every step
+            self._checked = (trust_table, self._checked_trust_array(trust_table, shape))
+            return self._checked[1]
+        return self._checked_trust_array(trust_table, shape)
+
+    @staticmethod
+    def _checked_trust_array(trust_table: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
         trust = np.asarray(trust_table, dtype=float)
         if trust.shape != shape:
             raise ValueError(f"allocator: trust_table must have shape {shape} [agent, attribute, complexity-1] "
                              f"(got {trust.shape})")
         if not np.all(np.isfinite(trust)):
             raise ValueError("allocator: trust_table must be finite (got NaN or inf)")
-        return np.clip(trust, 0.0, 1.0)
+        trust = np.clip(trust, 0.0, 1.0)
+        trust.setflags(write=False)   # may be reused for later steps: nobody may change it
+        return trust

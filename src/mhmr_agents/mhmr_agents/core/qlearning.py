@@ -12,11 +12,18 @@ asynchronously in between: ``decide`` picks the Q action, and if it is a
 PERFORM within reach ``needs_trust_check`` is set; ``finish`` applies the
 should_attempt_task reply (a refusal overrides the Q action: the agent waits
 and releases the task).
+
+``decide`` runs once per agent per step, so it works on plain Python floats
+(bucket edges as tuples for ``bisect``, a Q row as a list): numpy's per-call
+overhead on 3-element arrays dominated the batch engine. The arithmetic is
+the same IEEE double arithmetic, so results are bit-for-bit those of the
+numpy version.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from bisect import bisect_left
+from typing import NamedTuple
 
 import numpy as np
 
@@ -24,11 +31,13 @@ from mhmr_common import rng as rngs
 from mhmr_common.protocol import ActionKind, AgentAction, AgentSpec, AttemptDecision, Event, WorldSnapshot
 
 N_ACTIONS = len(ActionKind)
+_ACTIONS: tuple[ActionKind, ...] = tuple(ActionKind)  # by value: cheaper than ActionKind(i) per step
 
 
-@dataclass(frozen=True)
-class Decision:
-    """What ``decide`` chose; pass it to ``finish``."""
+class Decision(NamedTuple):
+    """What ``decide`` chose; pass it to ``finish``. (Immutable; a NamedTuple
+    because one is made per agent per step and builds far faster than a
+    frozen dataclass.)"""
 
     step: int
     action: ActionKind
@@ -47,22 +56,29 @@ class QAgent:
         self.alpha, self.gamma, self.epsilon = float(a["alpha"]), float(a["gamma"]), float(a["epsilon"])
         self.task_radius = float(cfg["world"]["task_radius_m"])
         self.rewards = a["rewards"]
-        self.distance_edges = np.asarray(a["distance_buckets_m"], dtype=float)
-        self.trust_edges = np.asarray(a["trust_buckets"], dtype=float)
-        self.skill_edges = np.asarray(a["skill_match_buckets"], dtype=float)
+        r = self.rewards
+        self._event_rewards = {Event.FAILED: r["failure"], Event.MOVED: r["move"], Event.WASTED_MOVE: r["wasted_move"],
+                               Event.WAITED: r["wait"], Event.INVALID_PERFORM: r["invalid_perform"],
+                               Event.REFUSED: r["refused"]}
+        # upper bucket edges (strictly ascending, checked by the config)
+        self.distance_edges = tuple(float(v) for v in a["distance_buckets_m"])
+        self.trust_edges = tuple(float(v) for v in a["trust_buckets"])
+        self.skill_edges = tuple(float(v) for v in a["skill_match_buckets"])
         shape = (len(self.distance_edges) + 2, len(self.trust_edges) + 1, 4, len(self.skill_edges) + 2, N_ACTIONS)
         if q_table is not None and q_table.shape != shape:
             raise ValueError(f"q_table shape {q_table.shape} does not match the configured buckets {shape}")
         self.q = q_table if q_table is not None else np.full(shape, float(a["initial_q"]))
         # exploration draws of every step: (explore?, random action, tie-break)
-        self._draws = rngs.step_table(seed, run, rngs.agent_stream(spec.index), int(cfg["world"]["max_steps"]), 3)
+        self._draws = rngs.step_table(seed, run, rngs.agent_stream(spec.index), int(cfg["world"]["max_steps"]),
+                                      3).tolist()
         self._pending: tuple[tuple[int, ...], int] | None = None  # (state, action) awaiting its reward
+        self._overall_of: tuple[np.ndarray | None, float] = (None, 0.5)  # (read-only trust table, own overall trust)
 
     # ------------------------------------------------------------------ state
     def state(self, snapshot: WorldSnapshot, poi_id: int, trust_table: np.ndarray | None) -> tuple[int, int, int, int]:
         me = snapshot.agents[self.spec.index]
         if poi_id < 0 or poi_id >= len(snapshot.pois) or snapshot.pois[poi_id].done:
-            overall = 0.5 if trust_table is None else float(trust_table[self.spec.index].mean())
+            overall = 0.5 if trust_table is None else self._overall_trust(trust_table)
             return (len(self.distance_edges) + 1, self._bucket(self.trust_edges, overall), 3, len(self.skill_edges) + 1)
         poi = snapshot.pois[poi_id]
         distance = math.hypot(poi.x - me.x, poi.y - me.y)
@@ -71,19 +87,31 @@ class QAgent:
         return (self._bucket(self.distance_edges, distance), self._bucket(self.trust_edges, trust),
                 poi.complexity - 1, self._bucket(self.skill_edges, match))
 
+    def _overall_trust(self, trust_table: np.ndarray) -> float:
+        """Own task-independent pooled trust: the mean of own row of the table.
+        A read-only table (the trust server's, rebuilt only after an update)
+        cannot change, so its mean is remembered until the next table."""
+        if trust_table is self._overall_of[0]:
+            return self._overall_of[1]
+        row = trust_table[self.spec.index]
+        # float(row.mean()) is this very sum divided by the count; spelt out,
+        # it skips numpy's Python-level mean wrapper
+        overall = float(row.sum()) / row.size
+        if isinstance(trust_table, np.ndarray) and not trust_table.flags.writeable:
+            self._overall_of = (trust_table, overall)
+        return overall
+
     @staticmethod
-    def _bucket(edges: np.ndarray, value: float) -> int:
-        return int(np.searchsorted(edges, value, side="left"))
+    def _bucket(edges, value: float) -> int:
+        """Index of the first upper edge >= value (numpy's searchsorted side="left")."""
+        return bisect_left(edges, value)
 
     def reward(self, event: Event, snapshot: WorldSnapshot, poi_id: int) -> float | None:
         """The reward of the event the world reported; None = nothing to learn from."""
-        r = self.rewards
         if event == Event.SUCCEEDED:
             complexity = snapshot.pois[poi_id].complexity if 0 <= poi_id < len(snapshot.pois) else 1
-            return r["success_per_complexity"] * complexity
-        return {Event.FAILED: r["failure"], Event.MOVED: r["move"], Event.WASTED_MOVE: r["wasted_move"],
-                Event.WAITED: r["wait"], Event.INVALID_PERFORM: r["invalid_perform"],
-                Event.REFUSED: r["refused"]}.get(event)
+            return self.rewards["success_per_complexity"] * complexity
+        return self._event_rewards.get(event)
 
     # ------------------------------------------------------------------ acting
     def decide(self, snapshot: WorldSnapshot, poi_id: int, trust_table: np.ndarray | None) -> Decision:
@@ -100,8 +128,9 @@ class QAgent:
             r = self.reward(me.last_event, snapshot, me.last_event_poi)
             if r is not None:
                 ps, pa = self._pending
-                td = r + self.gamma * float(self.q[s].max()) - self.q[ps + (pa,)]
-                self.q[ps + (pa,)] += self.alpha * td
+                previous = ps + (pa,)
+                td = r + self.gamma * max(self.q[s].tolist()) - self.q[previous]
+                self.q[previous] += self.alpha * td
             self._pending = None
         action = self._epsilon_greedy(s, k)
         self._pending = (s, int(action))
@@ -115,10 +144,11 @@ class QAgent:
     def _epsilon_greedy(self, s: tuple[int, ...], step: int) -> ActionKind:
         explore, pick, tie = self._draws[step]
         if explore < self.epsilon:
-            return ActionKind(min(int(pick * N_ACTIONS), N_ACTIONS - 1))
-        values = self.q[s]
-        best = np.flatnonzero(values == values.max())
-        return ActionKind(int(best[min(int(tie * len(best)), len(best) - 1)]))
+            return _ACTIONS[min(int(pick * N_ACTIONS), N_ACTIONS - 1)]
+        values = self.q[s].tolist()
+        top = max(values)
+        best = [action for action, value in enumerate(values) if value == top]  # ties, in action order
+        return _ACTIONS[best[min(int(tie * len(best)), len(best) - 1)]]
 
     def finish(self, decision: Decision, reply: AttemptDecision | None = None) -> AgentAction:
         """The action to send; a refusal turns a PERFORM into a released WAIT."""

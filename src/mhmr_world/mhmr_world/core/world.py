@@ -63,6 +63,11 @@ class World:
         self.planner = (GridPlanner(self.obstacles, self.resolution, {p.id: (p.x, p.y) for p in self.pois})
                         if self.obstacles.any() else None)
 
+        # same-layer pairs (i < j), the only ones that can collide (SPEC section 3)
+        self._same_layer_pairs = np.triu(self._ground[:, None] == self._ground[None, :], k=1)
+        # the AgentState each agent had in the last snapshot, with its fields (see snapshot())
+        self._agent_records: list[tuple[tuple, AgentState] | None] = [None] * n
+
         # --- dynamic state
         self.step = 0
         self.target = np.full(n, -1)
@@ -124,14 +129,27 @@ class World:
         return self.step >= self.max_steps or all(p.done for p in self.pois)
 
     def snapshot(self) -> WorldSnapshot:
-        agents = tuple(
-            AgentState(index=i, x=float(self.pos[i, 0]), y=float(self.pos[i, 1]),
-                       skills=(float(self.skills[i, 0]), float(self.skills[i, 1]), float(self.skills[i, 2])),
-                       target_poi=int(self.target[i]), performing_poi=int(self.performing[i]),
-                       busy_steps_left=int(self.busy[i]), lost=bool(self.lost[i]), last_event=self.last_event[i],
-                       last_event_poi=int(self.last_event_poi[i]), distance_m=float(self.distance[i]))
-            for i in range(len(self.specs)))
-        return WorldSnapshot(self.run, self.step, self.cfg["terrain"]["name"], tuple(self.pois), agents, self.done)
+        # This runs every step for every agent, so it is built for speed:
+        # one tolist() per array gives Python floats/ints/bools (the values
+        # float()/int()/bool() give per element), and an agent whose fields are
+        # all unchanged (about half of them idle in a step) keeps its previous
+        # AgentState, since records are immutable and building a frozen
+        # dataclass costs far more than comparing its fields. (Equal values
+        # are the same bits here: 0.0 == -0.0 is the one exception, and no
+        # position, skill or distance is ever -0.0.)
+        columns = zip(self.pos.tolist(), self.skills.tolist(), self.target.tolist(), self.performing.tolist(),
+                      self.busy.tolist(), self.lost.tolist(), self.last_event, self.last_event_poi,
+                      self.distance.tolist())
+        agents = []
+        for i, ((x, y), skills, target, performing, busy, lost, event, event_poi, distance) in enumerate(columns):
+            # the positional order of AgentState's fields
+            fields = (i, x, y, tuple(skills), target, performing, busy, lost, event, int(event_poi), distance)
+            record = self._agent_records[i]
+            if record is None or record[0] != fields:
+                record = self._agent_records[i] = (fields, AgentState(*fields))
+            agents.append(record[1])
+        return WorldSnapshot(self.run, self.step, self.cfg["terrain"]["name"], tuple(self.pois), tuple(agents),
+                             self.done)
 
     def metrics(self) -> dict[str, float]:
         return self.counters.metrics(self.step)
@@ -267,14 +285,13 @@ class World:
 
     def _count_collisions(self) -> None:
         """Count each same-layer pair once per entry into the collision radius."""
-        now: set[tuple[int, int]] = set()
-        active = np.flatnonzero(~self.lost)
-        if len(active) > 1:
-            p = self.pos[active]
-            d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(-1)
-            same = self._ground[active][:, None] == self._ground[active][None, :]
-            close = np.triu((d2 < self.collision_radius ** 2) & same, k=1)
-            for a, b in zip(*np.nonzero(close)):
-                now.add((int(active[a]), int(active[b])))
+        pairs = self._same_layer_pairs
+        if self.lost.any():
+            active = ~self.lost
+            pairs = pairs & active[:, None] & active[None, :]
+        x, y = self.pos[:, 0], self.pos[:, 1]
+        dx, dy = x[:, None] - x[None, :], y[:, None] - y[None, :]
+        close = (dx * dx + dy * dy < self.collision_radius ** 2) & pairs
+        now = set(zip(*(idx.tolist() for idx in np.nonzero(close))))
         self.counters.collisions += len(now - self._overlapping)
         self._overlapping = now
