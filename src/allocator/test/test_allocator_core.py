@@ -42,12 +42,22 @@ def targets(assignments):
 
 # --------------------------------------------------------------------------- nearest_unclaimed
 
-def test_nearest_in_index_order():
+def test_nearest_distance_tie_goes_to_lower_agent_index():
     alloc = Allocator(make_cfg(), make_specs("human", "human"))
-    # agent 1 is as close to POI 0 as agent 0, but agent 0 chooses first.
+    # distances: a0-p0 2, a1-p0 2 (tie: agent 0 wins), a1-p1 6, a0-p1 10 -> a0: p0, a1: p1
     out = alloc.assign(snap(0, [agent(0, 0, 0), agent(1, 4, 0)], [poi(0, 2, 0), poi(1, 10, 0)]), None)
     assert targets(out) == [0, 1]
     assert [(a.step, a.agent) for a in out] == [(0, 0), (0, 1)]
+
+
+def test_each_poi_goes_to_its_nearest_agent_whatever_the_index():
+    # 2 humans (indices 0, 1) and 2 robots (2, 3); the robots stand next to the POIs.
+    # pairs by distance: a2-p0 1, a3-p1 1, then the humans' pairs (>= 20): robots get both,
+    # humans none. (Choosing in index order would have given both POIs to the humans.)
+    alloc = Allocator(make_cfg(), make_specs("human", "human", "uav", "ugv"))
+    agents = [agent(0, 0, 0), agent(1, 0, 1), agent(2, 21, 0, "uav"), agent(3, 0, 31, "ugv")]
+    out = alloc.assign(snap(0, agents, [poi(0, 20, 0), poi(1, 0, 30)]), None)
+    assert targets(out) == [-1, -1, 0, 1]
 
 
 def test_nearest_tie_goes_to_lower_poi_id():
@@ -65,8 +75,9 @@ def test_claims_persist_when_another_poi_gets_closer():
 
 def test_one_claimant_per_poi():
     alloc = Allocator(make_cfg(), make_specs("human", "human", "human"))
+    # distances to the POI at x = 3: 3, 2, 1 -> only agent 2, the nearest, claims it
     out = alloc.assign(snap(0, [agent(0, 0, 0), agent(1, 1, 0), agent(2, 2, 0)], [poi(0, 3, 0)]), None)
-    assert targets(out) == [0, -1, -1]
+    assert targets(out) == [-1, -1, 0]
 
 
 def test_no_pending_pois_gives_no_task():

@@ -30,21 +30,21 @@ def distance_m(snapshot: WorldSnapshot, agent: int, poi: Poi) -> float:
 
 def nearest_unclaimed(*, free: list[int], candidates: list[Poi], snapshot: WorldSnapshot,
                       is_blocked: Callable[[int, int], bool], **_: object) -> dict[int, int]:
-    """Paper default: free agents in index order each take the nearest pending,
-    unclaimed, unblocked POI (Euclidean distance; ties to the lower POI id)."""
-    taken: set[int] = set()
+    """Paper default: each pending, unclaimed POI goes to its nearest free agent.
+
+    Greedy over all (free agent, POI) pairs by Euclidean distance (ties: lower
+    agent index, then lower POI id), each agent and POI used once. Letting
+    agents choose in index order instead would hand every POI to the humans,
+    who come first, and leave robots idle whenever POIs are fewer than agents.
+    """
+    pairs = sorted((distance_m(snapshot, agent, poi), agent, poi.id)
+                   for agent in free for poi in candidates if not is_blocked(agent, poi.id))
     choice: dict[int, int] = {}
-    for agent in sorted(free):
-        best: tuple[float, int] | None = None
-        for poi in candidates:
-            if poi.id in taken or is_blocked(agent, poi.id):
-                continue
-            key = (distance_m(snapshot, agent, poi), poi.id)
-            if best is None or key < best:
-                best = key
-        if best is not None:
-            choice[agent] = best[1]
-            taken.add(best[1])
+    taken: set[int] = set()
+    for _, agent, poi_id in pairs:
+        if agent not in choice and poi_id not in taken:
+            choice[agent] = poi_id
+            taken.add(poi_id)
     return choice
 
 
