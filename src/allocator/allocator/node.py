@@ -44,7 +44,7 @@ class AllocatorNode(TeamNode):
 
     def _announce(self) -> None:
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
-        missing += self.unmatched([(self.pub, len(self.specs))])
+        missing += self.unmatched([(self.pub, self.agent_readers)])
         self.report_readiness(self.run, missing)
 
     def _on_state(self, msg: WorldState) -> None:

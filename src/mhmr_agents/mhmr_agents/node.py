@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import Assignments, EpisodeControl, TrustState, WorldState
 from mhmr_interfaces.srv import ShouldAttemptTask
 from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
-from mhmr_common.protocol import AttemptDecision
+from mhmr_common.protocol import AttemptDecision, WorldSnapshot
 from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
@@ -28,7 +29,7 @@ from .core import Decision, QAgent
 
 
 class AgentNode(TeamNode):
-    def __init__(self, agent_id: str | None = None, **kwargs):
+    def __init__(self, agent_id: str | None = None, own_inputs: bool = True, **kwargs):
         namespace = f"/{agent_id}" if agent_id else ""
         super().__init__(names.AGENT_NODE, namespace=namespace, **kwargs)
         use_sim_time(self)
@@ -41,9 +42,8 @@ class AgentNode(TeamNode):
         self.spec = by_name[name]
         self.action_pub = self.create_publisher(AgentActionMsg, names.AGENT_ACTION, STEP_QOS)
         self.client = self.create_client(ShouldAttemptTask, names.SHOULD_ATTEMPT_TASK)
-        self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
-        self.create_subscription(Assignments, names.ASSIGNMENTS, self._on_assignments, STEP_QOS)
-        self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, STEP_QOS)
+        if own_inputs:
+            TeamInputs(self, [self])
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)
         self.run: int | None = None
         self.seed = 0
@@ -52,9 +52,9 @@ class AgentNode(TeamNode):
         self.wall_timer(0.05, self._announce)
 
     def _reset_buffers(self) -> None:
-        self.states: dict[int, WorldState] = {}
+        self.states: dict[int, WorldSnapshot] = {}
         self.assignments: dict[int, int] = {}
-        self.trust: dict[int, TrustState] = {}
+        self.trust: dict[int, np.ndarray] = {}
         self.acted = -1
         self.new_run()
 
@@ -77,35 +77,30 @@ class AgentNode(TeamNode):
         self.report_readiness(self.run, missing)
 
     # ------------------------------------------------------------------ inputs of step k
-    def _on_state(self, msg: WorldState) -> None:
-        if msg.run == self.run and not msg.done:
+    def on_state(self, run: int, snapshot: WorldSnapshot) -> None:
+        if run == self.run and not snapshot.done:
             self.run_started = True
-            self.states[msg.step] = msg
-            self._try_act(msg.step)
+            self.states[snapshot.step] = snapshot
+            self._try_act(snapshot.step)
 
-    def _on_assignments(self, msg: Assignments) -> None:
-        if msg.run != self.run:
-            return
-        for a in msg.assignments:
-            if a.agent == self.spec.index:
-                self.assignments[msg.step] = int(a.poi_id)
-        self._try_act(msg.step)
+    def on_assignments(self, run: int, step: int, by_agent: dict[int, int]) -> None:
+        if run == self.run and self.spec.index in by_agent:
+            self.assignments[step] = by_agent[self.spec.index]
+            self._try_act(step)
 
-    def _on_trust(self, msg: TrustState) -> None:
-        if msg.run == self.run:
-            self.trust[msg.step] = msg
-            self._try_act(msg.step)
+    def on_trust(self, run: int, step: int, table: np.ndarray) -> None:
+        if run == self.run:
+            self.trust[step] = table
+            self._try_act(step)
 
     def _try_act(self, k: int) -> None:
         if k <= self.acted or k not in self.states or k not in self.assignments or k not in self.trust:
             return
         self.acted = k
-        state_msg, poi_id, trust_msg = self.states.pop(k), self.assignments.pop(k), self.trust.pop(k)
+        snapshot, poi_id, table = self.states.pop(k), self.assignments.pop(k), self.trust.pop(k)
         for buffer in (self.states, self.assignments, self.trust):  # drop anything older
             for old in [s for s in buffer if s < k]:
                 del buffer[old]
-        snapshot = convert.world_state_from_msg(state_msg)
-        table = convert.trust_table_from_msg(trust_msg, len(self.specs))
         decision = self.core.decide(snapshot, poi_id, table)
         if not decision.needs_trust_check:
             self._send(decision, None)
@@ -131,6 +126,34 @@ class AgentNode(TeamNode):
                                                       sim_stamp(decision.step, self.step_duration_s)))
 
 
+class TeamInputs:
+    """The three per-step inputs, subscribed once and converted once, for every
+    agent node of this process. With all agents in one process this turns 20
+    deserialisations and conversions of each message into one."""
+
+    def __init__(self, node: TeamNode, agents: list[AgentNode]):
+        self.agents = agents
+        self.n_agents = len(agents[0].specs)
+        node.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
+        node.create_subscription(Assignments, names.ASSIGNMENTS, self._on_assignments, STEP_QOS)
+        node.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, STEP_QOS)
+
+    def _on_state(self, msg: WorldState) -> None:
+        snapshot = convert.world_state_from_msg(msg)
+        for agent in self.agents:
+            agent.on_state(int(msg.run), snapshot)
+
+    def _on_assignments(self, msg: Assignments) -> None:
+        by_agent = {int(a.agent): int(a.poi_id) for a in msg.assignments}
+        for agent in self.agents:
+            agent.on_assignments(int(msg.run), int(msg.step), by_agent)
+
+    def _on_trust(self, msg: TrustState) -> None:
+        table = convert.trust_table_from_msg(msg, self.n_agents)
+        for agent in self.agents:
+            agent.on_trust(int(msg.run), int(msg.step), table)
+
+
 def main(args: list[str] | None = None) -> None:
     sys.exit(spin_nodes(lambda: [AgentNode()], args))
 
@@ -148,7 +171,9 @@ def main_single(args: list[str] | None = None) -> None:
             from mhmr_common.config import read_yaml
             wanted = [s.name for s in build_team(read_yaml(probe.get_parameter("config_file").value))]
         probe.destroy_node()
-        return [AgentNode(agent_id) for agent_id in wanted]
+        agents = [AgentNode(agent_id, own_inputs=False) for agent_id in wanted]
+        TeamInputs(agents[0], agents)
+        return agents
     sys.exit(spin_nodes(make, args))
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from mhmr_common.config import MODEL_NAMES, TEAMS_DIR, ConfigError, available
 
 from . import viz_cli
-from .orchestrator import TeamError
+from .orchestrator import TeamError, Terminated
 
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
@@ -180,7 +180,12 @@ def cmd_run(args) -> int:
         _print_metrics(rows, args.json)
         return 0
     from .orchestrator import run_team
-    rows = run_team(cfg, args)
+    try:
+        rows = run_team(cfg, args)
+    except TeamError as exc:
+        if exc.rows:  # the runs that did finish are not lost (also in metrics_run<k>.json)
+            _print_metrics(exc.rows, args.json)
+        raise
     _print_metrics(rows, args.json)
     return 0
 
@@ -225,9 +230,10 @@ def main(argv: list[str] | None = None) -> int:
     except TeamError as exc:
         print(f"mhmr: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
-    except KeyboardInterrupt:
-        print("mhmr: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        terminated = isinstance(exc, Terminated)
+        print("mhmr: terminated" if terminated else "mhmr: interrupted", file=sys.stderr)
+        return 143 if terminated else 130
     except BrokenPipeError:
         return 0
 

@@ -5,8 +5,14 @@ the resolved config into a run directory, picks a free ``ROS_DOMAIN_ID`` (or
 takes ``--domain``), starts the world, trust server, allocator and agent
 processes with the host-only DDS profile, and collects each episode's metrics
 from the files the world writes. Every child runs in its own session so a
-Ctrl-C reaches the orchestrator first, which then stops them all: SIGTERM,
-a grace period, SIGKILL for stragglers. No orphans.
+Ctrl-C reaches the orchestrator first, which then stops them all: SIGINT (a
+clean rclpy shutdown, which also removes the process's Fast DDS shared-memory
+segments), then SIGTERM, then SIGKILL for stragglers. No orphans.
+
+Only the world may change trust: each run gets a fresh random key in
+``run_dir/outcome.key`` (mode 0600) that the world signs its task outcomes with
+and the trust server checks them against (``mhmr_common.auth``); no other
+process is given its path.
 """
 from __future__ import annotations
 
@@ -20,15 +26,24 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mhmr_common.auth import new_key_file
 from mhmr_common.config import ConfigError, config_dir, dump
 from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
 from mhmr_common.team import build_team
 
+#: after SIGINT, and again after SIGTERM, before the next signal
 GRACE_S = 5.0
 
 
 class TeamError(RuntimeError):
-    """A team process failed; the message names it and points at its log."""
+    """A team process failed; the message (one line) names it and points at its
+    log. ``rows`` are the runs that finished before; ``log_tail`` the last lines
+    of the failed process's log."""
+
+    def __init__(self, message: str, rows: list[dict] | None = None, log_tail: str = ""):
+        super().__init__(message)
+        self.rows = list(rows or [])
+        self.log_tail = log_tail
 
 
 @dataclass
@@ -64,6 +79,7 @@ class Team:
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
         self.config_file = self.run_dir / "config.yaml"
         self.config_file.write_text(dump(self.cfg))
+        self.outcome_key_file = new_key_file(self.run_dir / "outcome.key")
         self.env = child_environment(self.domain)
         self.env.setdefault("PYTHONUNBUFFERED", "1")
 
@@ -85,16 +101,21 @@ class Team:
     def plan(self) -> list[Child]:
         ros_dir = config_dir() / "ros"
         logs = self.run_dir / "logs"
+        key = {"outcome_key_file": str(self.outcome_key_file)}  # the world and the trust server only
         world = {"seed": self.seed, "first_run": self.first_run, "runs": self.runs, "rate_hz": float(self.rate_hz),
-                 "run_dir": str(self.run_dir), **self.world_params}
+                 "run_dir": str(self.run_dir), **key, **self.world_params}
         extra_ready = ",".join(node for _, _, node in self.extra_children if node)
         if extra_ready:
             world["extra_ready_nodes"] = extra_ready
+        # the single layout shares one set of input subscriptions among all agents
+        readers = {"agent_readers": 1} if self.layout == "single" else {}
+        world.update(readers)
         children = [
             Child("world", self._python("mhmr_world.node", self._ros_args(world, str(ros_dir / "world.yaml"), log_level="info")),
                   logs / "world.log"),
-            Child("trust_server", self._python("trust_server.node", self._ros_args({})), logs / "trust_server.log"),
-            Child("allocator", self._python("allocator.node", self._ros_args({})), logs / "allocator.log"),
+            Child("trust_server", self._python("trust_server.node", self._ros_args({**key, **readers})),
+                  logs / "trust_server.log"),
+            Child("allocator", self._python("allocator.node", self._ros_args(readers)), logs / "allocator.log"),
         ]
         specs = build_team(self.cfg)
         if self.layout == "single":
@@ -124,19 +145,32 @@ class Team:
         return next(c for c in self.children if c.name == name)
 
     def stop(self) -> None:
-        """SIGTERM everyone, wait, then SIGKILL whatever is left; reap all."""
-        alive = [c for c in self.children if c.popen is not None and c.popen.poll() is None]
-        for c in alive:
-            _signal_group(c.popen, signal.SIGTERM)
-        deadline = time.monotonic() + GRACE_S
-        for c in alive:
-            try:
-                c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                _signal_group(c.popen, signal.SIGKILL)
-                c.popen.wait()
-        if self._own_domain:
-            release_domain_id(self.domain)
+        """SIGINT everyone, wait; SIGTERM the rest, wait; SIGKILL the rest; reap all.
+
+        SIGINT first: rclpy turns it into a clean shutdown in which Fast DDS
+        removes its shared-memory segments from /dev/shm; SIGKILL leaves them
+        behind. A second Ctrl-C (or a SIGTERM) while stopping does not cut the
+        stop short: it is held back until every child is reaped.
+        """
+        with _signals_deferred():
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+                alive = [c for c in self.children if c.popen is not None and c.popen.poll() is None]
+                if not alive:
+                    break
+                for c in alive:
+                    _signal_group(c.popen, sig)
+                deadline = time.monotonic() + GRACE_S
+                for c in alive:
+                    try:
+                        c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+                    except subprocess.TimeoutExpired:
+                        pass
+            for c in self.children:
+                if c.popen is not None:
+                    c.popen.wait()  # reap: after SIGKILL this returns at once
+            if self._own_domain and not getattr(self, "_released", False):
+                release_domain_id(self.domain)
+                self._released = True
 
     # ------------------------------------------------------------------ results
     def metrics_path(self, run: int) -> Path:
@@ -158,19 +192,24 @@ class Team:
                 continue
             code = world.popen.poll()
             if code is not None and not path.exists():
-                raise TeamError(f"world exited with code {code} before run {run} finished; log: {world.log_path}"
-                                + _tail(world.log_path))
+                raise TeamError(f"world exited with {_exit_status(code)} before run {run} finished; "
+                                f"log: {world.log_path}", rows, _tail(world.log_path))
             for c in self.children:
                 if c is not world and c.popen.poll() not in (None, 0):
-                    raise TeamError(f"{c.name} exited with code {c.popen.returncode}; log: {c.log_path}"
-                                    + _tail(c.log_path))
+                    raise TeamError(f"{c.name} exited with {_exit_status(c.popen.returncode)}; log: {c.log_path}",
+                                    rows, _tail(c.log_path))
             if timeout_s is not None and time.monotonic() - start > timeout_s:
-                raise TeamError(f"run {run} did not finish within {timeout_s:.0f} s; logs in {self.run_dir / 'logs'}")
+                raise TeamError(f"run {run} did not finish within {timeout_s:.0f} s; logs in {self.run_dir / 'logs'}",
+                                rows)
             time.sleep(0.05)
         return rows
 
     def __enter__(self) -> "Team":
-        self.start()
+        try:
+            self.start()
+        except BaseException:  # e.g. Ctrl-C half way through: stop what was started
+            self.stop()
+            raise
         return self
 
     def __exit__(self, *exc) -> None:
@@ -184,6 +223,37 @@ def _signal_group(popen: subprocess.Popen, sig: int) -> None:
         pass
 
 
+def _exit_status(code: int) -> str:
+    """"code 3" or "signal SIGKILL" (a Popen returncode of -9)."""
+    if code < 0:
+        try:
+            return f"signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"signal {-code}"
+    return f"code {code}"
+
+
+class _signals_deferred:
+    """Hold SIGINT and SIGTERM back for the block (main thread only; elsewhere
+    a no-op), then deliver the first one that came in."""
+
+    def __enter__(self):
+        import threading
+        self.pending: list[int] = []
+        self.previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.previous[sig] = signal.signal(sig, lambda signum, _frame: self.pending.append(signum))
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        if self.pending and exc[0] is None:
+            os.kill(os.getpid(), self.pending[0])
+        return False
+
+
 def _tail(path: Path, lines: int = 5) -> str:
     try:
         text = path.read_text(errors="replace").strip().splitlines()[-lines:]
@@ -193,7 +263,11 @@ def _tail(path: Path, lines: int = 5) -> str:
 
 
 class _Terminate(Exception):
-    pass
+    """SIGTERM, raised in the main thread like KeyboardInterrupt is for SIGINT."""
+
+
+class Terminated(KeyboardInterrupt):
+    """``mhmr run`` got SIGTERM (exit code 143; a Ctrl-C is 130)."""
 
 
 def _raise_terminate(*_):
@@ -205,17 +279,17 @@ def run_team(cfg: dict, args) -> list[dict]:
     from .viz_cli import extra_children_for, let_extra_children_finish
 
     previous = signal.signal(signal.SIGTERM, _raise_terminate)
-    team = Team(cfg, args.seed, args.first_run, args.runs, args.layout, args.rate or 0.0, args.domain,
-                args.run_dir, extra_children=extra_children_for(args, cfg))
-    print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
-          f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
     try:
+        team = Team(cfg, args.seed, args.first_run, args.runs, args.layout, args.rate or 0.0, args.domain,
+                    args.run_dir, extra_children=extra_children_for(args, cfg))
+        print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
+              f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
         with team:
             rows = team.wait()
             let_extra_children_finish(team)  # the recorder closes its file on STOP
             return rows
     except _Terminate:
-        raise KeyboardInterrupt from None
+        raise Terminated() from None
     finally:
         signal.signal(signal.SIGTERM, previous)
 

@@ -261,7 +261,7 @@ def _make_node_class():
     from rclpy.serialization import deserialize_message
 
     from mhmr_common.config import dump
-    from mhmr_common.ros_glue import STATE_READY, TeamNode
+    from mhmr_common.ros_glue import TeamNode
 
     class RecorderNode(TeamNode):
         """Subscribes raw to every topic of the run and writes them to ``output``."""
@@ -282,7 +282,6 @@ def _make_node_class():
                     import_message(topic.type_name), topic.name, self._receiver(topic.name), _qos(topic.qos),
                     raw=True)
             self.run: int | None = None
-            self.ready_run: int | None = None
             self.matched_since: float | None = None
             self.stopping_at: float | None = None
             self.metrics_runs: set[int] = set()
@@ -297,15 +296,18 @@ def _make_node_class():
                 now = time.time_ns()
                 stamp = cdr_stamp_ns(data) if stamped else None
                 self.recording.write(topic, data, now, now if stamp is None else stamp)
-                if topic == names.EPISODE_CONTROL:
+                if topic == names.WORLD_STATE:
+                    self.run_started = True  # readiness stops being re-sent
+                elif topic == names.EPISODE_CONTROL:
                     self._on_control(deserialize_message(data, EpisodeControl))
                 elif topic == names.EPISODE_METRICS:
                     self.metrics_runs.add(_metrics_run(data))
             return on_message
 
         def _on_control(self, msg) -> None:
-            if msg.command == EpisodeControl.COMMAND_RESET:
+            if msg.command == EpisodeControl.COMMAND_RESET and msg.run != self.run:
                 self.run = int(msg.run)
+                self.new_run()
             elif msg.command == EpisodeControl.COMMAND_STOP and self.stopping_at is None:
                 self.stop_run = int(msg.run)
                 self.stopping_at = time.monotonic()
@@ -321,16 +323,19 @@ def _make_node_class():
                         now - self.stopping_at >= DRAIN_S:
                     self.finish(0)
                 return
-            if self.run is None or self.ready_run == self.run:
-                return
-            if not self.all_matched():
+            missing = []
+            if self.run is None:
+                missing.append(f"an EpisodeControl RESET on {names.EPISODE_CONTROL}")
+            elif not self.all_matched():
                 self.matched_since = None
-                return
-            if self.matched_since is None:
-                self.matched_since = now
-            if now - self.matched_since >= SETTLE_S:
-                self.heartbeat(self.run, 0, STATE_READY)
-                self.ready_run = self.run
+                missing.append("a publisher on every recorded topic")
+            else:
+                if self.matched_since is None:
+                    self.matched_since = now
+                if now - self.matched_since < SETTLE_S:
+                    return
+            # READY is re-sent until the run's first state arrives (ros_glue.report_readiness)
+            self.report_readiness(self.run, missing)
 
         def destroy_node(self):
             try:

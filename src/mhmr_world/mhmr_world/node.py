@@ -21,9 +21,10 @@ from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, WorldState
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 
-from mhmr_common import convert, names
+from mhmr_common import auth, convert, names
 from mhmr_common.config import dump
 from mhmr_common.protocol import ActionKind, AgentAction
 from mhmr_common.ros_glue import (LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS, TeamNode,
@@ -52,6 +53,9 @@ class WorldNode(TeamNode):
         self.declare_parameter("startup_timeout_s", 120.0, ParameterDescriptor(
             description="wall time to wait for every node to be READY before an episode"))
         self.declare_parameter("run_dir", "", ParameterDescriptor(description="where metrics_run<k>.json go"))
+        self.declare_parameter("outcome_key_file", "", ParameterDescriptor(
+            description="file with the run's key for signing /world/task_outcomes (set by the orchestrator); "
+                        "empty = outcomes unsigned"))
         self.declare_parameter("extra_ready_nodes", "", ParameterDescriptor(
             description="comma-separated fully qualified names of further nodes (e.g. /recorder) that must be "
                         "READY before each episode"))
@@ -60,6 +64,8 @@ class WorldNode(TeamNode):
         self.rate_hz, self.action_timeout_s = float(p("rate_hz")), float(p("action_timeout_s"))
         self.lost_after, self.startup_timeout_s = int(p("lost_after")), float(p("startup_timeout_s"))
         self.run_dir = Path(p("run_dir")) if p("run_dir") else None
+        # authenticated outcomes (mhmr_common.auth): signed, numbered 1, 2, ... per run
+        self.outcome_key = auth.read_key_file(p("outcome_key_file")) if p("outcome_key_file") else None
 
         self.specs = build_team(self.cfg)
         n = len(self.specs)
@@ -79,7 +85,7 @@ class WorldNode(TeamNode):
                                      self._on_action, STEP_QOS)
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
         # every node subscribes to state and control; the trust server to outcomes
-        self.required = [(self.state_pub, n + 2), (self.control_pub, n + 2), (self.outcomes_pub, 1)]
+        self.required = [(self.state_pub, self.agent_readers + 2), (self.control_pub, n + 2), (self.outcomes_pub, 1)]
 
         self.ready: dict[str, int] = {}
         self.run = self.first_run
@@ -96,6 +102,7 @@ class WorldNode(TeamNode):
     def _start_run(self, run: int) -> None:
         self.run = run
         self.world = None
+        self.outcome_sequence = 0
         self.waiting_since = time.monotonic()
         self.new_run()
         msg = EpisodeControl(command=EpisodeControl.COMMAND_RESET, run=run, seed=self.seed, config_yaml=dump(self.cfg))
@@ -128,10 +135,12 @@ class WorldNode(TeamNode):
         stamp = sim_stamp(k, self.step_duration_s)
         self.clock_pub.publish(Clock(clock=stamp))
         if k > 0:  # step 0 has no previous step to report on
-            self.outcomes_pub.publish(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp))
+            self.outcomes_pub.publish(self._signed(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp)))
         snapshot = world.snapshot()
         self.state_pub.publish(convert.world_state_to_msg(snapshot, self.specs, stamp))
         for spec, pub in zip(self.specs, self.pose_pubs):
+            if not pub.get_subscription_count():
+                continue  # nobody listens to this agent's pose: skip building it
             pose = PoseStamped()
             pose.header.stamp = stamp
             pose.header.frame_id = names.MAP_FRAME
@@ -144,6 +153,15 @@ class WorldNode(TeamNode):
         now = time.monotonic()
         self.deadline = now + self.action_timeout_s
         self.next_step_at = now + (1.0 / self.rate_hz if self.rate_hz > 0 else 0.0)
+
+    def _signed(self, msg: TaskOutcomes) -> TaskOutcomes:
+        """Number the message and, with a key, sign it (mhmr_common.auth)."""
+        self.outcome_sequence += 1
+        msg.sequence = self.outcome_sequence
+        if self.outcome_key is not None:
+            msg.signature = list(auth.sign(self.outcome_key, msg.run, msg.step, msg.sequence,
+                                           convert.outcomes_from_msg(msg), [o.agent_id for o in msg.outcomes]))
+        return msg
 
     def _end_episode(self) -> None:
         metrics = self.world.metrics()
@@ -168,6 +186,10 @@ class WorldNode(TeamNode):
             self.heartbeat(self.run, 0, STATE_DONE)
             msg = EpisodeControl(command=EpisodeControl.COMMAND_STOP, run=self.run, seed=self.seed)
             self.control_pub.publish(msg)
+            # exiting at once could take the last step, the metrics and STOP itself
+            # away from a reader still waiting for a resend: let them be acknowledged
+            for pub in (self.state_pub, self.outcomes_pub, self.metrics_pub, self.control_pub):
+                pub.wait_for_all_acked(Duration(seconds=2.0))
             self.finish(0)
 
     # ------------------------------------------------------------------ stepping

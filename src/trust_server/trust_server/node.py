@@ -7,6 +7,12 @@ For step k it waits for ``/world/task_outcomes`` of k-1 and ``/world/state`` k
 that same state, so no answer depends on message timing. Bad requests
 (unknown agent or POI, stale or future step) get a refusal with the reason;
 the server keeps serving.
+
+Outcomes are authenticated when ``outcome_key_file`` is set (the orchestrator
+always sets it): a message with a missing or wrong HMAC, or a sequence not
+above the last accepted one (a replay), is dropped before it can touch trust
+or the step barrier, counted, and logged (a warning at most once a second,
+with the running count, and a summary at the end of the run).
 """
 from __future__ import annotations
 
@@ -15,10 +21,11 @@ import sys
 from geometry_msgs.msg import Point
 from mhmr_interfaces.msg import EpisodeControl, TaskOutcomes, TrustState, WorldState
 from mhmr_interfaces.srv import ShouldAttemptTask
+from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from mhmr_common import convert, names
+from mhmr_common import auth, convert, names
 from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
@@ -32,6 +39,11 @@ class TrustServerNode(TeamNode):
         self.specs = build_team(self.cfg)
         self.index_of = {s.name: s.index for s in self.specs}
         self.model = self.cfg["trust"]["model"]
+        self.declare_parameter("outcome_key_file", "", ParameterDescriptor(
+            description="file with the run's key that /world/task_outcomes must be signed with (set by the "
+                        "orchestrator); empty = outcomes are not authenticated"))
+        key_file = self.get_parameter("outcome_key_file").value
+        self.verifier = auth.OutcomeVerifier(auth.read_key_file(key_file) if key_file else None)
         self.state_pub = self.create_publisher(TrustState, names.TRUST_STATE, STEP_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, names.TRUST_MARKERS, 10)
         self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
@@ -44,6 +56,8 @@ class TrustServerNode(TeamNode):
 
     def _on_control(self, msg: EpisodeControl) -> None:
         if msg.command == EpisodeControl.COMMAND_STOP:
+            if self.verifier.rejected_total:
+                self.get_logger().warning(f"task outcomes: {self.verifier.summary()} in total")
             self.finish(0)
         elif msg.command == EpisodeControl.COMMAND_RESET and msg.run != self.run:
             self.run = int(msg.run)
@@ -57,7 +71,7 @@ class TrustServerNode(TeamNode):
     def _announce(self) -> None:
         # every agent and the allocator read /trust/state
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
-        missing += self.unmatched([(self.state_pub, len(self.specs) + 1)])
+        missing += self.unmatched([(self.state_pub, self.agent_readers + 1)])
         self.report_readiness(self.run, missing)
 
     def _on_state(self, msg: WorldState) -> None:
@@ -67,9 +81,22 @@ class TrustServerNode(TeamNode):
             self._advance()
 
     def _on_outcomes(self, msg: TaskOutcomes) -> None:
+        if not self._authentic(msg):
+            return
         if msg.run == self.run:
             self.outcomes[msg.step] = msg
             self._advance()
+
+    def _authentic(self, msg: TaskOutcomes) -> bool:
+        """Only the world may change trust (mhmr_common.auth)."""
+        reason = self.verifier.check(bytes(msg.signature), msg.run, msg.step, msg.sequence,
+                                     convert.outcomes_from_msg(msg), [o.agent_id for o in msg.outcomes])
+        if reason is None:
+            return True
+        self.get_logger().warning(
+            f"rejected task outcomes (run {msg.run}, step {msg.step}, sequence {msg.sequence}): {reason}; "
+            f"{self.verifier.summary()} so far", throttle_duration_sec=1.0)
+        return False
 
     def _advance(self) -> None:
         """Publish trust k once state k and (for k > 0) outcomes k-1 are in."""
@@ -90,7 +117,8 @@ class TrustServerNode(TeamNode):
             self.state_pub.publish(convert.trust_state_to_msg(
                 self.core.trust_table(), self.core.overall_trust(), [self.core.facets(i) for i in range(n)],
                 [self.core.direct_observations(i) for i in range(n)], self.specs, self.model, self.run, k, stamp))
-            self.markers_pub.publish(self._markers(state, stamp))
+            if self.markers_pub.get_subscription_count():  # only for someone watching (RViz, Foxglove)
+                self.markers_pub.publish(self._markers(state, stamp))
 
     def _markers(self, state, stamp) -> MarkerArray:
         """A sphere per agent coloured red (low trust) to green (high), with a label."""
