@@ -15,7 +15,7 @@ from pathlib import Path
 
 from mhmr_common.config import MODEL_NAMES, TEAMS_DIR, ConfigError, available
 
-from . import viz_cli
+from . import argtypes, viz_cli
 from .orchestrator import TeamError, Terminated
 
 EXIT_FAILURE = 1
@@ -32,46 +32,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 # ---------------------------------------------------------------------------- argument types
-def _int_at_least(lo: int, name: str):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {lo} (got {text!r})") from None
-        if value < lo:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {lo} (got {value})")
-        return value
-    return parse
-
-
-def _int_in_range(lo: int, hi: int, name: str):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = None
-        if value is None or not lo <= value <= hi:
-            shown = repr(text) if value is None else value
-            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{lo}, {hi}] (got {shown})")
-        return value
-    return parse
-
+_int_at_least, _int_in_range, _positive_float = argtypes.int_at_least, argtypes.int_in_range, argtypes.positive_float
 
 #: seeds and run indices key the random streams (mhmr_common.rng): one 32-bit word each
 _MAX_KEY = 2**32 - 1
 _MAX_RUNS = 100000    # as experiment.runs in the config schema
-
-
-def _positive_float(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive number (got {text!r})") from None
-        if not math.isfinite(value) or value <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive number (got {text})")
-        return value
-    return parse
 
 
 def _model(text: str) -> str:
@@ -96,8 +61,7 @@ def _list_of(item, name: str):
     return parse
 
 
-def _domain(text: str) -> int:
-    return _int_in_range(0, 232, "--domain")(text)
+_domain = argtypes.domain
 
 
 # ---------------------------------------------------------------------------- parser
@@ -140,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     viz_cli.add_parsers(sub)
     from . import ros_tools
-    ros_tools.add_parsers(sub, _domain, _positive_float, _int_at_least)
+    ros_tools.add_parsers(sub)
     return parser
 
 

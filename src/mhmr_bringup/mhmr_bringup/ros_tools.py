@@ -228,8 +228,9 @@ def cmd_call(args) -> int:
 COMMANDS = {"topics": cmd_topics, "nodes": cmd_nodes, "echo": cmd_echo, "hz": cmd_hz, "call": cmd_call}
 
 
-def add_parsers(sub, domain_type, positive_float, int_at_least) -> None:
+def add_parsers(sub) -> None:
     """The inspection sub-commands of ``mhmr``."""
+    from .argtypes import domain as domain_type, int_at_least, positive_float
     def common(p):
         p.add_argument("--domain", type=domain_type, default=_env_domain(), required=_env_domain() is None,
                        help="ROS_DOMAIN_ID of the team (printed by `mhmr run`); default: $ROS_DOMAIN_ID")

@@ -23,14 +23,11 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 from scipy import stats as sps
 
-#: Columns of per_run.csv after ID_COLUMNS, in order (docs/metrics.md).
-METRIC_NAMES: tuple[str, ...] = (
-    "success_rate", "mean_completion_time_s", "std_completion_time_s",
-    "success_rate_simple", "success_rate_medium", "success_rate_complex",
-    "error_rate", "agent_utilization", "allocation_efficiency", "throughput",
-    "total_distance_m", "distance_per_task_m", "collisions", "collisions_per_step",
-    "steps", "trust_overrides", "tasks_completed", "attempts", "failed_attempts",
-)
+from mhmr_world.core.metrics import METRIC_NAMES as WORLD_METRIC_NAMES
+
+#: Columns of per_run.csv after ID_COLUMNS, in order (docs/metrics.md): the
+#: world computes them, so its list is the one list.
+METRIC_NAMES: tuple[str, ...] = WORLD_METRIC_NAMES
 ID_COLUMNS: tuple[str, ...] = ("model", "team", "terrain", "run", "seed")
 
 #: Unit of each metric, for table headers and plot axes.
@@ -243,6 +240,11 @@ def write_per_run_csv(rows: list[dict], path: str | Path) -> Path:
         for key in row:
             if key not in columns:
                 columns.append(key)
+    return _write_csv(path, columns, rows)
+
+
+def _write_csv(path: Path, columns: list[str], rows: list[dict]) -> Path:
+    """Rows under a header of ``columns``; floats written exactly (see _cell)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle, lineterminator="\n")
@@ -277,13 +279,7 @@ def write_summary_csv(summary: list[dict], path: str | Path) -> Path:
         for key in row:
             if key not in columns:
                 columns.append(key)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(columns)
-        for row in summary:
-            writer.writerow([_cell(row.get(column)) for column in columns])
-    return path
+    return _write_csv(path, columns, summary)
 
 
 # --------------------------------------------------------------------------- Markdown

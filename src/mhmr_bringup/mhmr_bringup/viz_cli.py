@@ -11,18 +11,15 @@ stopped.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
+from . import argtypes
 
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--foxglove-port must be an integer in [1, 65535] (got {text!r})") from None
-    if not 1 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"--foxglove-port must be an integer in [1, 65535] (got {value})")
-    return value
+
+_port = argtypes.int_in_range(1, 65535, "--foxglove-port")
+_rate = argtypes.positive_float("--rate")
+_seconds = argtypes.seconds("--wait")
+_domain = argtypes.domain
 
 
 def _mcap_path(option: str):
@@ -31,36 +28,6 @@ def _mcap_path(option: str):
             raise argparse.ArgumentTypeError(f"{option} must be a path ending in .mcap (got {text!r})")
         return text
     return parse
-
-
-def _rate(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--rate must be a positive number (got {text!r})") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"--rate must be a positive number (got {text})")
-    return value
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--wait must be a number of seconds >= 0 (got {text!r})") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"--wait must be a number of seconds >= 0 (got {text})")
-    return value
-
-
-def _domain(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if not 0 <= value <= 232:
-        raise argparse.ArgumentTypeError(f"--domain must be an integer in [0, 232] (got {text!r})")
-    return value
 
 
 def _topics(text: str) -> list[str]:

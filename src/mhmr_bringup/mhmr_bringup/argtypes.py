@@ -1,0 +1,56 @@
+"""argparse types shared by every mhmr sub-command.
+
+Each returns a parser whose ArgumentTypeError names the option, the allowed
+range and the value given, which the CLI prints as its one-line error.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def int_in_range(lo: int, hi: int | None, name: str):
+    """An integer in [lo, hi] (hi None: no upper bound)."""
+    want = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be {want} (got {text!r})") from None
+        if value < lo or (hi is not None and value > hi):
+            raise argparse.ArgumentTypeError(f"{name} must be {want} (got {value})")
+        return value
+    return parse
+
+
+def int_at_least(lo: int, name: str):
+    return int_in_range(lo, None, name)
+
+
+def number_at_least(lo: float, name: str, strict: bool, what: str = "number"):
+    """A finite float > lo (strict) or >= lo."""
+    want = f"a positive {what}" if strict and lo == 0 else f"a {what} {'>' if strict else '>='} {lo:g}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be {want} (got {text!r})") from None
+        if not math.isfinite(value) or value < lo or (strict and value == lo):
+            raise argparse.ArgumentTypeError(f"{name} must be {want} (got {text})")
+        return value
+    return parse
+
+
+def positive_float(name: str):
+    return number_at_least(0.0, name, strict=True)
+
+
+def seconds(name: str):
+    """A duration in seconds, 0 allowed."""
+    return number_at_least(0.0, name, strict=False, what="number of seconds")
+
+
+#: ROS_DOMAIN_ID values this project uses (Fast DDS port arithmetic keeps them <= 232)
+domain = int_in_range(0, 232, "--domain")
