@@ -12,7 +12,7 @@ Measured side by side in one run, on this machine:
 
 It prints steps/s of each and the ratio real / bare (target: >= 0.5).
 
-    scripts/mhmr-env python bench/ros_steps.py [--team 10h10r] [--steps 300]
+    source scripts/env.sh && python bench/ros_steps.py [--team 10h10r] [--steps 300]
 """
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ import re
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from mhmr_bringup.orchestrator import Team, _signal_group
