@@ -19,7 +19,6 @@ stopped (SIGINT/SIGTERM): rclpy's handler ends the spin loop, and
 from __future__ import annotations
 
 import argparse
-import importlib
 import re
 import struct
 import sys
@@ -29,6 +28,8 @@ from pathlib import Path
 
 from mhmr_common import names
 from mhmr_common.config import ConfigError
+
+from .ros_tools import import_type
 
 RECORDER_NODE = "recorder"
 SCHEMA_SEPARATOR = "=" * 80
@@ -75,15 +76,6 @@ def recorded_topics(cfg: dict) -> list[RecordedTopic]:
         topics.append(RecordedTopic(names.agent_topic(spec.name, names.AGENT_ACTION), "mhmr_interfaces/msg/AgentAction",
                                     STEP, 1))
     return topics
-
-
-def import_message(type_name: str):
-    """'pkg/msg/Type' -> the generated class."""
-    try:
-        package, kind, name = type_name.split("/")
-        return getattr(importlib.import_module(f"{package}.{kind}"), name)
-    except (ValueError, ImportError, AttributeError):
-        raise ConfigError(f"cannot import message type {type_name!r} (is its package built and sourced?)") from None
 
 
 # ----------------------------------------------------------------------------- schemas (pure)
@@ -279,7 +271,7 @@ def _make_node_class():
                 self.recording.add_channel(topic.name, topic.type_name)
                 self.stamped[topic.name] = stamp_offset(topic.type_name)
                 self.subscriptions_by_topic[topic.name] = self.create_subscription(
-                    import_message(topic.type_name), topic.name, self._receiver(topic.name), _qos(topic.qos),
+                    import_type(topic.type_name), topic.name, self._receiver(topic.name), _qos(topic.qos),
                     raw=True)
             self.run: int | None = None
             self.matched_since: float | None = None

@@ -156,7 +156,7 @@ def publish_recording(path: str | Path, domain: int, rate: float = 1.0, topics: 
     import rclpy
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    from .recorder import import_message
+    from .ros_tools import import_type
 
     sent: Counter = Counter()
     rclpy.init(args=[])
@@ -176,7 +176,7 @@ def publish_recording(path: str | Path, domain: int, rate: float = 1.0, topics: 
                 qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100 if not latched else 1,
                                  reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-                publishers[channel.id] = (channel.topic, node.create_publisher(import_message(schema.name),
+                publishers[channel.id] = (channel.topic, node.create_publisher(import_type(schema.name),
                                                                               channel.topic, qos))
             if topics:
                 missing = sorted(set(topics) - {t for t, _ in publishers.values()})
