@@ -205,7 +205,9 @@ def test_a_stopped_recorder_still_leaves_a_complete_file(tmp_path):
             assert time.monotonic() < deadline, "the episode never started"
             assert recorder.popen.poll() is None, f"recorder died; log: {recorder.log_path}"
             time.sleep(0.1)
-        time.sleep(1.0)  # ~50 steps in
+        # ~150 steps in at 50 Hz on a quiet machine, still mid-episode (500 steps = 10 s);
+        # the margin is for a loaded one, where 1 s once gave a single step
+        time.sleep(3.0)
         os.killpg(recorder.popen.pid, signal.SIGTERM)
         assert recorder.popen.wait(timeout=20) == 0
     assert out.is_file() and not out.with_name(out.name + ".part").exists()

@@ -24,6 +24,7 @@ class AllocatorNode(TeamNode):
         use_sim_time(self)
         self.specs = build_team(self.cfg)
         self.pub = self.create_publisher(Assignments, names.ASSIGNMENTS, STEP_QOS)
+        self.exit_publishers = [self.pub]
         self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
         self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, STEP_QOS)
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)

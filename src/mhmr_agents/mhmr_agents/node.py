@@ -42,6 +42,7 @@ class AgentNode(TeamNode):
         self.spec = by_name[name]
         self.action_pub = self.create_publisher(AgentActionMsg, names.AGENT_ACTION, STEP_QOS)
         self.client = self.create_client(ShouldAttemptTask, names.SHOULD_ATTEMPT_TASK)
+        self.exit_publishers = [self.action_pub]
         if own_inputs:
             TeamInputs(self, [self])
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)

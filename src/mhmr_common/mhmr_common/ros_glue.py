@@ -67,8 +67,19 @@ class TeamNode(Node):
         # readiness polling must not wait on /clock, which only ticks once the episode runs
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.exit_code = 0
+        #: publishers whose last samples must reach every reader before the
+        #: process exits (drained by spin_nodes when the run ends normally)
+        self.exit_publishers: list = []
         #: completed by finish(); spin_nodes shares one future among a process's nodes
         self.finished: Future = Future()
+
+    def drain(self, *publishers, timeout_s: float = 2.0) -> None:
+        """Wait (bounded) until every reader acknowledged what these publishers
+        sent: a process that exits first takes unacknowledged samples with it,
+        so a recorder or a late reader would miss the last step."""
+        from rclpy.duration import Duration
+        for pub in publishers:
+            pub.wait_for_all_acked(Duration(seconds=timeout_s))
 
     def finish(self, code: int = 0) -> None:
         """Ask the process to exit with ``code`` once this callback returns."""
@@ -166,6 +177,12 @@ def spin_nodes(make_nodes: Callable[[], list[Node]], args: list[str] | None = No
         # never ends them) and the latter busy-polls the future at ~90% CPU.
         while rclpy.ok() and not stop.done():
             executor.spin_once(timeout_sec=0.1)
+        if stop.done():
+            # a normal end (STOP): exiting now would take samples no reader has
+            # acknowledged yet with it, e.g. the last step a recorder still waits for
+            for node in nodes:
+                if isinstance(node, TeamNode):
+                    node.drain(*node.exit_publishers)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:

@@ -21,7 +21,6 @@ from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, WorldState
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 
 from mhmr_common import auth, convert, names
@@ -85,6 +84,7 @@ class WorldNode(TeamNode):
                                      self._on_action, STEP_QOS)
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
         # every node subscribes to state and control; the trust server to outcomes
+        self.exit_publishers = [self.state_pub, self.outcomes_pub, self.metrics_pub, self.control_pub]
         self.required = [(self.state_pub, self.agent_readers + 2), (self.control_pub, n + 2), (self.outcomes_pub, 1)]
 
         self.ready: dict[str, int] = {}
@@ -188,8 +188,6 @@ class WorldNode(TeamNode):
             self.control_pub.publish(msg)
             # exiting at once could take the last step, the metrics and STOP itself
             # away from a reader still waiting for a resend: let them be acknowledged
-            for pub in (self.state_pub, self.outcomes_pub, self.metrics_pub, self.control_pub):
-                pub.wait_for_all_acked(Duration(seconds=2.0))
             self.finish(0)
 
     # ------------------------------------------------------------------ stepping

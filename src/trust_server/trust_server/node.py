@@ -46,6 +46,7 @@ class TrustServerNode(TeamNode):
         self.verifier = auth.OutcomeVerifier(auth.read_key_file(key_file) if key_file else None)
         self.state_pub = self.create_publisher(TrustState, names.TRUST_STATE, STEP_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, names.TRUST_MARKERS, 10)
+        self.exit_publishers = [self.state_pub]
         self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
         self.create_subscription(TaskOutcomes, names.TASK_OUTCOMES, self._on_outcomes, STEP_QOS)
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)
