@@ -262,16 +262,13 @@ def _tail(path: Path, lines: int = 5) -> str:
     return ("\n  " + "\n  ".join(text)) if text else ""
 
 
-class _Terminate(Exception):
-    """SIGTERM, raised in the main thread like KeyboardInterrupt is for SIGINT."""
-
-
 class Terminated(KeyboardInterrupt):
-    """``mhmr run`` got SIGTERM (exit code 143; a Ctrl-C is 130)."""
+    """``mhmr run`` got SIGTERM (exit code 143; a Ctrl-C is 130), raised in the
+    main thread like KeyboardInterrupt is for SIGINT."""
 
 
 def _raise_terminate(*_):
-    raise _Terminate()
+    raise Terminated()
 
 
 def run_team(cfg: dict, args) -> list[dict]:
@@ -288,8 +285,6 @@ def run_team(cfg: dict, args) -> list[dict]:
             rows = team.wait()
             let_extra_children_finish(team)  # the recorder closes its file on STOP
             return rows
-    except _Terminate:
-        raise Terminated() from None
     finally:
         signal.signal(signal.SIGTERM, previous)
 
