@@ -26,8 +26,8 @@ from rosgraph_msgs.msg import Clock
 from mhmr_common import auth, convert, names
 from mhmr_common.config import dump
 from mhmr_common.protocol import ActionKind, AgentAction
-from mhmr_common.ros_glue import (LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS, TeamNode,
-                                  sim_stamp, spin_nodes)
+from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS,
+                                  TeamNode, sim_stamp, spin_nodes)
 from mhmr_common.team import build_team
 
 from .core import World
@@ -71,8 +71,9 @@ class WorldNode(TeamNode):
         self.expected_nodes = {f"/{s.name}/{names.AGENT_NODE}" for s in self.specs} | {
             f"/{names.TRUST_SERVER_NODE}", f"/{names.ALLOCATOR_NODE}"} | {
             n.strip() for n in str(p("extra_ready_nodes")).split(",") if n.strip()}
-        self.state_pub = self.create_publisher(WorldState, names.WORLD_STATE, STEP_QOS)
-        self.outcomes_pub = self.create_publisher(TaskOutcomes, names.TASK_OUTCOMES, STEP_QOS)
+        # with history: a restarted trust server or allocator catches up on what it missed
+        self.state_pub = self.create_publisher(WorldState, names.WORLD_STATE, HISTORY_QOS)
+        self.outcomes_pub = self.create_publisher(TaskOutcomes, names.TASK_OUTCOMES, HISTORY_QOS)
         self.pois_pub = self.create_publisher(WorldState, names.WORLD_POIS, LATCHED_QOS)
         self.control_pub = self.create_publisher(EpisodeControl, names.EPISODE_CONTROL, LATCHED_QOS)
         self.metrics_pub = self.create_publisher(EpisodeMetrics, names.EPISODE_METRICS, LATCHED_QOS)
