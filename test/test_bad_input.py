@@ -60,6 +60,13 @@ CASES = [
     Case("non-numeric domain", "run --domain abc", None, ("--domain", "'abc'", "[0, 232]")),
     Case("negative rate", "run --rate -1", None, ("--rate", "-1", "positive number")),
     Case("unknown mode", "sweep --mode foo --out {out}", None, ("--mode", "'foo'", "'batch', 'ros'")),
+    Case("unknown discovery", "run --discovery lan", None, ("--discovery", "'lan'", "'host', 'subnet'")),
+    Case("unknown discovery in sweep", "sweep --mode ros --discovery lan --out {out}", None,
+         ("--discovery", "'lan'", "'host', 'subnet'")),
+    Case("subnet discovery in batch mode", "run --mode batch --discovery subnet", None,
+         ("--discovery subnet", "needs --mode ros", "got --mode batch")),
+    Case("subnet discovery in a batch sweep", SMALL_SWEEP + " --discovery subnet", None,
+         ("--discovery subnet", "needs --mode ros", "got --mode batch")),
     # --- the --config file itself
     Case("missing config file", "sweep --config /nonexistent/bad.yaml --out {out}", None,
          ("--config", "/nonexistent/bad.yaml", "does not exist")),

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from mhmr_common.config import MODEL_NAMES, TEAMS_DIR, ConfigError, available
+from mhmr_common.ros_env import DISCOVERY_MODES
 
 from . import argtypes, viz_cli
 from .orchestrator import TeamError, Terminated
@@ -83,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rate", type=_positive_float("--rate"), default=None,
                      help="ros mode: cap on steps per second (default: as fast as the barrier allows)")
     run.add_argument("--domain", type=_domain, default=None, help="ros mode: ROS_DOMAIN_ID (default: a free one)")
+    run.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
+                     help="ros mode: host keeps all DDS traffic on this host (default); subnet lets the team "
+                          "span hosts on one subnet (UDP only, multicast discovery: config/dds/fastdds_subnet.xml)")
     run.add_argument("--config", default=None, help="YAML file overriding any default of config/")
     run.add_argument("--json", action="store_true", help="print metrics as JSON")
     run.add_argument("--run-dir", default=None, help="ros mode: where logs and state go (default: a temp dir)")
@@ -101,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--no-progress", action="store_true")
     sweep.add_argument("--layout", choices=("process", "single"), default="process",
                        help="ros mode: one process per agent (default) or all agents in one process")
+    sweep.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
+                       help="ros mode: host (default) or subnet, as for run")
 
     viz_cli.add_parsers(sub)
     from . import ros_tools
@@ -128,6 +134,8 @@ def cmd_run(args) -> int:
     from mhmr_common.config import load_config
     cfg = load_config(args.team, args.model, overrides)  # validate before starting anything
     viz_cli.check_run_options(args)
+    if args.mode == "batch" and args.discovery != "host":
+        raise UsageError(f"mhmr run: --discovery {args.discovery} needs --mode ros (got --mode batch)")
     if args.first_run + args.runs - 1 > _MAX_KEY:
         raise UsageError(f"mhmr run: --run + --runs - 1 must be <= {_MAX_KEY} (got {args.first_run + args.runs - 1})")
     from .batch import check_episode_setup
@@ -164,10 +172,12 @@ def cmd_sweep(args) -> int:
     runs = args.runs or experiment["runs"]
     seed = experiment["seed"] if args.seed is None else args.seed
     out = Path(args.out)
+    if args.mode == "batch" and args.discovery != "host":
+        raise UsageError(f"mhmr sweep: --discovery {args.discovery} needs --mode ros (got --mode batch)")
     if args.mode == "ros":
         from .orchestrator import run_sweep_ros
         run_sweep_ros(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress,
-                      figures=not args.no_figures, layout=args.layout)
+                      figures=not args.no_figures, layout=args.layout, discovery=args.discovery)
     else:
         run_sweep(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress,
                   figures=not args.no_figures)

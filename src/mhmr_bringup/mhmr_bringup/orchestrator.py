@@ -9,6 +9,13 @@ Ctrl-C reaches the orchestrator first, which then stops them all: SIGINT (a
 clean rclpy shutdown, which also removes the process's Fast DDS shared-memory
 segments), then SIGTERM, then SIGKILL for stragglers. No orphans.
 
+A team node (trust server, allocator, agent) that dies during a run is
+started again, like ``respawn`` in ros2 launch: same argv and environment,
+its log appended. It resumes from its checkpoint under ``run_dir/state``
+(``mhmr_common.checkpoint``); the world is not restarted (its death ends the
+run), and neither are the extra children (a new recorder would start its file
+over).
+
 Only the world may change trust: each run gets a fresh random key in
 ``run_dir/outcome.key`` (mode 0600) that the world signs its task outcomes with
 and the trust server checks them against (``mhmr_common.auth``); no other
@@ -18,6 +25,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -28,7 +36,7 @@ from pathlib import Path
 
 from mhmr_common.auth import new_key_file
 from mhmr_common.config import ConfigError, config_dir, dump
-from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
+from mhmr_common.ros_env import DISCOVERY_MODES, child_environment, free_domain_id, release_domain_id
 from mhmr_common.team import build_team
 
 #: after SIGINT, and again after SIGTERM, before the next signal
@@ -52,6 +60,8 @@ class Child:
     argv: list[str]
     log_path: Path
     popen: subprocess.Popen | None = None
+    #: restarted when it dies during a run (Team.respawn)
+    restartable: bool = False
 
 
 @dataclass
@@ -68,11 +78,24 @@ class Team:
     #: further processes of the run, as (name, argv without --ros-args, fully
     #: qualified node name the world must see READY or "" for none)
     extra_children: list[tuple[str, list[str], str]] = field(default_factory=list)
+    #: "host" (this host only) or "subnet" (the team spans hosts): mhmr_common.ros_env
+    discovery: str = "host"
+    #: child name -> argv it runs under, e.g. ["ip", "netns", "exec", "mhmr-a"] (it must
+    #: exec the command, so that stop() signals the child itself)
+    launch_prefix: dict[str, list[str]] = field(default_factory=dict)
     children: list[Child] = field(default_factory=list)
+    #: restart a team node that exits abnormally while wait() runs
+    respawn: bool = True
+    #: restarts per child; one more death is a TeamError
+    max_respawns: int = 5
+    #: child name -> how often it was restarted
+    respawns: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self):
         if self.layout not in ("process", "single"):
             raise ConfigError(f"--layout must be one of process, single (got {self.layout!r})")
+        if self.discovery not in DISCOVERY_MODES:
+            raise ConfigError(f"--discovery must be one of {', '.join(DISCOVERY_MODES)} (got {self.discovery!r})")
         self._own_domain = self.domain is None
         self.domain = free_domain_id() if self.domain is None else self.domain
         self.run_dir = Path(self.run_dir) if self.run_dir else Path(tempfile.mkdtemp(prefix="mhmr-run-"))
@@ -80,7 +103,10 @@ class Team:
         self.config_file = self.run_dir / "config.yaml"
         self.config_file.write_text(dump(self.cfg))
         self.outcome_key_file = new_key_file(self.run_dir / "outcome.key")
-        self.env = child_environment(self.domain)
+        # checkpoints of an earlier team in this directory belong to another key and maybe another seed
+        self.state_dir = self.run_dir / "state"
+        shutil.rmtree(self.state_dir, ignore_errors=True)
+        self.env = child_environment(self.domain, discovery=self.discovery)
         self.env.setdefault("PYTHONUNBUFFERED", "1")
 
     # ------------------------------------------------------------------ processes
@@ -110,21 +136,24 @@ class Team:
         # the single layout shares one set of input subscriptions among all agents
         readers = {"agent_readers": 1} if self.layout == "single" else {}
         world.update(readers)
+        state = {"checkpoint_dir": str(self.state_dir)}  # where a restarted node resumes from
         children = [
             Child("world", self._python("mhmr_world.node", self._ros_args(world, str(ros_dir / "world.yaml"), log_level="info")),
                   logs / "world.log"),
-            Child("trust_server", self._python("trust_server.node", self._ros_args({**key, **readers})),
-                  logs / "trust_server.log"),
-            Child("allocator", self._python("allocator.node", self._ros_args(readers)), logs / "allocator.log"),
+            Child("trust_server", self._python("trust_server.node", self._ros_args({**key, **readers, **state})),
+                  logs / "trust_server.log", restartable=True),
+            Child("allocator", self._python("allocator.node", self._ros_args({**readers, **state})),
+                  logs / "allocator.log", restartable=True),
         ]
         specs = build_team(self.cfg)
         if self.layout == "single":
             argv = [sys.executable, "-c", "from mhmr_agents.node import main_single; main_single()",
-                    *self._ros_args({"agents": ",".join(s.name for s in specs)})]
-            children.append(Child("agents", argv, logs / "agents.log"))
+                    *self._ros_args({"agents": ",".join(s.name for s in specs), **state})]
+            children.append(Child("agents", argv, logs / "agents.log", restartable=True))
         else:
-            children += [Child(s.name, self._python("mhmr_agents.node", self._ros_args({}, remaps={"__ns": f"/{s.name}"})),
-                               logs / f"{s.name}.log") for s in specs]
+            children += [Child(s.name, self._python("mhmr_agents.node",
+                                                    self._ros_args(state, remaps={"__ns": f"/{s.name}"})),
+                               logs / f"{s.name}.log", restartable=True) for s in specs]
         children += [Child(name, [*argv, *self._ros_args({})], logs / f"{name}.log")
                      for name, argv, _ in self.extra_children]
         return children
@@ -137,7 +166,8 @@ class Team:
     def _spawn(self, child: Child) -> None:
         log = open(child.log_path, "ab")
         # own session: a terminal's Ctrl-C goes to us, and we stop the children in order
-        child.popen = subprocess.Popen(child.argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+        argv = [*self.launch_prefix.get(child.name, ()), *child.argv]
+        child.popen = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                        stdin=subprocess.DEVNULL, start_new_session=True)
         log.close()
 
@@ -196,13 +226,27 @@ class Team:
                                 f"log: {world.log_path}", rows, _tail(world.log_path))
             for c in self.children:
                 if c is not world and c.popen.poll() not in (None, 0):
-                    raise TeamError(f"{c.name} exited with {_exit_status(c.popen.returncode)}; log: {c.log_path}",
-                                    rows, _tail(c.log_path))
+                    self._restart_or_fail(c, rows)
             if timeout_s is not None and time.monotonic() - start > timeout_s:
                 raise TeamError(f"run {run} did not finish within {timeout_s:.0f} s; logs in {self.run_dir / 'logs'}",
                                 rows)
             time.sleep(0.05)
         return rows
+
+    def _restart_or_fail(self, c: Child, rows: list[dict]) -> None:
+        """Start a dead team node again (one line on stderr), or raise TeamError
+        when it may not be restarted or has used up max_respawns."""
+        status = _exit_status(c.popen.returncode)
+        used = self.respawns.get(c.name, 0)
+        if not (self.respawn and c.restartable) or used >= self.max_respawns:
+            limit = f" after {used} restarts (max_respawns {self.max_respawns})" if used else ""
+            raise TeamError(f"{c.name} exited with {status}{limit}; log: {c.log_path}", rows, _tail(c.log_path))
+        self.respawns[c.name] = used + 1
+        count = f"{used + 1} of {self.max_respawns}"
+        with open(c.log_path, "ab") as log:
+            log.write(f"--- respawned after {status} ({count})\n".encode())
+        self._spawn(c)
+        print(f"mhmr: {c.name} exited with {status}; restarted ({count})", file=sys.stderr)
 
     def __enter__(self) -> "Team":
         try:
@@ -278,7 +322,7 @@ def run_team(cfg: dict, args) -> list[dict]:
     previous = signal.signal(signal.SIGTERM, _raise_terminate)
     try:
         team = Team(cfg, args.seed, args.first_run, args.runs, args.layout, args.rate or 0.0, args.domain,
-                    args.run_dir, extra_children=extra_children_for(args, cfg))
+                    args.run_dir, extra_children=extra_children_for(args, cfg), discovery=args.discovery)
         print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
               f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
         with team:
@@ -291,7 +335,7 @@ def run_team(cfg: dict, args) -> list[dict]:
 
 def run_sweep_ros(models: list[str], teams: list[str], runs: int, seed: int, out: Path, jobs: int,
                   overrides: dict | None = None, progress: bool = True, figures: bool = True,
-                  layout: str = "process") -> list[dict]:
+                  layout: str = "process", discovery: str = "host") -> list[dict]:
     """``mhmr sweep --mode ros``: each (model, team) cell is one team of ROS
     processes that runs all its episodes (reset between them, not relaunched);
     up to ``jobs`` cells run at once, each on its own free domain. Writes the
@@ -310,7 +354,7 @@ def run_sweep_ros(models: list[str], teams: list[str], runs: int, seed: int, out
 
     def run_cell(team: str, model: str) -> list[dict]:
         cfg = load_config(team, model, overrides)
-        with Team(cfg, seed, 0, runs, layout, run_dir=run_root / f"{team}_{model}") as t:
+        with Team(cfg, seed, 0, runs, layout, run_dir=run_root / f"{team}_{model}", discovery=discovery) as t:
             return t.wait(on_episode=lambda _row: bar.update(1))
 
     rows: list[dict] = []

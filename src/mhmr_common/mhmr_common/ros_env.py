@@ -10,6 +10,8 @@ any ROS library is loaded.
 - ``ros_environment(domain_id)`` returns the variables to add to a child process's
   environment so that it talks Fast DDS on that domain, on this host only
   (SPEC section 8: shipped profile ``config/dds/fastdds_localhost.xml``).
+  ``discovery="subnet"`` is the explicit opt-in to a team spanning hosts on one
+  subnet (``config/dds/fastdds_subnet.xml``: UDPv4 only, multicast discovery).
 """
 from __future__ import annotations
 
@@ -30,6 +32,10 @@ _PREFERENCE = tuple(range(1, MAX_DOMAIN_ID + 1)) + (0,)
 
 LOCK_DIR = Path(os.environ.get("MHMR_DOMAIN_LOCK_DIR", "/tmp/mhmr-domains"))
 PROFILE_NAME = "fastdds_localhost.xml"
+SUBNET_PROFILE_NAME = "fastdds_subnet.xml"
+#: ``discovery`` values: this host only (the default), or every host on the subnet
+DISCOVERY_MODES = ("host", "subnet")
+_PROFILES = {"host": PROFILE_NAME, "subnet": SUBNET_PROFILE_NAME}
 
 _held: dict[int, int] = {}  # domain id -> fd holding its lock (this process)
 
@@ -101,20 +107,29 @@ def held_domain_ids() -> tuple[int, ...]:
     return tuple(sorted(_held))
 
 
-def dds_profile_path() -> Path:
-    """The shipped Fast DDS profile (``config/dds/fastdds_localhost.xml``)."""
+def check_discovery(discovery: str) -> str:
+    """``discovery`` itself, or ValueError naming the field and the allowed values."""
+    if discovery not in DISCOVERY_MODES:
+        raise ValueError(f"discovery must be one of {', '.join(DISCOVERY_MODES)} (got {discovery!r})")
+    return discovery
+
+
+def dds_profile_path(discovery: str = "host") -> Path:
+    """The shipped Fast DDS profile of ``discovery`` (``config/dds/fastdds_localhost.xml``
+    for ``host``, ``config/dds/fastdds_subnet.xml`` for ``subnet``)."""
+    name = _PROFILES[check_discovery(discovery)]
     candidates = []
     if os.environ.get("MHMR_CONFIG_DIR"):
-        candidates.append(Path(os.environ["MHMR_CONFIG_DIR"]) / "dds" / PROFILE_NAME)
-    candidates += [parent / "config" / "dds" / PROFILE_NAME
+        candidates.append(Path(os.environ["MHMR_CONFIG_DIR"]) / "dds" / name)
+    candidates += [parent / "config" / "dds" / name
                    for parent in Path(__file__).resolve().parents]
     for path in candidates:
         if path.is_file():
             return path
-    raise FileNotFoundError(f"cannot find config/dds/{PROFILE_NAME}; set MHMR_CONFIG_DIR")
+    raise FileNotFoundError(f"cannot find config/dds/{name}; set MHMR_CONFIG_DIR")
 
 
-def ros_environment(domain_id: int, hosts: str = "localhost") -> dict[str, str]:
+def ros_environment(domain_id: int, hosts: str = "localhost", discovery: str = "host") -> dict[str, str]:
     """The environment variables a child ROS process of a run needs.
 
     ``hosts='localhost'`` (the default) keeps discovery and data on this host with the
@@ -124,18 +139,28 @@ def ros_environment(domain_id: int, hosts: str = "localhost") -> dict[str, str]:
     passed as ``ROS_STATIC_PEERS`` with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, the
     standard ROS 2 way to reach named hosts only (no profile: it binds to loopback).
 
+    ``discovery='subnet'`` (with ``hosts`` left at localhost) spans every host on the
+    subnet instead: the subnet profile (UDPv4 only, no shared memory, multicast
+    discovery; see its comments), ``ROS_AUTOMATIC_DISCOVERY_RANGE`` unset as well.
+
     An empty value means "remove this variable" (``child_environment()`` does that);
     merge the rest into a copy of ``os.environ`` (it does not carry PATH etc.).
     """
     if not MIN_DOMAIN_ID <= int(domain_id) <= 232:
         raise ValueError(f"domain_id must be in 0..232 (got {domain_id})")
+    check_discovery(discovery)
+    local = hosts in ("localhost", "127.0.0.1", "", None)
+    if discovery == "subnet" and not local:
+        # named peers bind to loopback plus the peers; the subnet profile finds
+        # everyone by multicast: together they would contradict each other
+        raise ValueError(f"discovery 'subnet' finds the hosts itself: hosts must be localhost (got {hosts!r})")
     env = {
         "ROS_DOMAIN_ID": str(int(domain_id)),
         "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
         "ROS_LOCALHOST_ONLY": "",  # deprecated in Jazzy, warns when set: unset it
     }
-    if hosts in ("localhost", "127.0.0.1", "", None):
-        profile = str(dds_profile_path())
+    if local:
+        profile = str(dds_profile_path(discovery))
         env.update({
             "FASTRTPS_DEFAULT_PROFILES_FILE": profile,
             "FASTDDS_DEFAULT_PROFILES_FILE": profile,
@@ -143,6 +168,8 @@ def ros_environment(domain_id: int, hosts: str = "localhost") -> dict[str, str]:
             # With LOCALHOST as well, rmw_fastrtps_cpp 8.4 opens extra UDP sockets on
             # 0.0.0.0 and on the host's network interface (measured with `ss -uanp`);
             # without it, all sockets stay on loopback and discovery is as fast.
+            # Under the subnet profile, unset is rmw's default range, which leaves the
+            # profile in charge; LOCALHOST is the loopback-only restriction it must not have.
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "",
             "ROS_STATIC_PEERS": "",
         })
@@ -158,13 +185,13 @@ def ros_environment(domain_id: int, hosts: str = "localhost") -> dict[str, str]:
 
 
 def child_environment(domain_id: int, hosts: str = "localhost",
-                      base: dict[str, str] | None = None) -> dict[str, str]:
+                      base: dict[str, str] | None = None, discovery: str = "host") -> dict[str, str]:
     """``base`` (default ``os.environ``) with ``ros_environment()`` applied.
 
     Empty values in ``ros_environment()`` mean "unset" and are removed.
     """
     env = dict(os.environ if base is None else base)
-    for key, value in ros_environment(domain_id, hosts).items():
+    for key, value in ros_environment(domain_id, hosts, discovery).items():
         if value == "":
             env.pop(key, None)
         else:
