@@ -13,23 +13,44 @@ always sets it): a message with a missing or wrong HMAC, or a sequence not
 above the last accepted one (a replay), is dropped before it can touch trust
 or the step barrier, counted, and logged (a warning at most once a second,
 with the running count, and a summary at the end of the run).
+
+With ``checkpoint_dir`` set (the orchestrator sets it) the server is
+restartable: after computing trust k and before publishing it, it saves what
+resuming needs (``mhmr_common.checkpoint``): the core's state, the verifier's,
+the snapshot of step k that answers should_attempt_task, and the TrustState
+message itself. A restarted process gets the latched RESET of the run, loads
+that, publishes trust k again once every reader has matched (readers filter by
+step), and catches up from the world's history (``HISTORY_QOS``): steps it
+already folded in are skipped, and each genuine outcome message it had
+accepted before the restart is let through once, quietly, not counted as a
+replay (a second copy of it is one). Outcomes come on two subscriptions, one
+with history and one volatile that also hears volatile (rogue) writers; the
+second copy of each message is dropped.
 """
 from __future__ import annotations
 
+import hashlib
 import sys
+from functools import partial
 
 from geometry_msgs.msg import Point
 from mhmr_interfaces.msg import EpisodeControl, TaskOutcomes, TrustState, WorldState
 from mhmr_interfaces.srv import ShouldAttemptTask
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mhmr_common import auth, convert, names
-from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.checkpoint import open_checkpoint
+from mhmr_common.ros_glue import HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import TrustServerCore
+
+#: outcome messages remembered to recognise the second copy of one (it comes
+#: within a few messages of the first)
+TWIN_WINDOW = 256
 
 
 class TrustServerNode(TeamNode):
@@ -44,15 +65,35 @@ class TrustServerNode(TeamNode):
                         "orchestrator); empty = outcomes are not authenticated"))
         key_file = self.get_parameter("outcome_key_file").value
         self.verifier = auth.OutcomeVerifier(auth.read_key_file(key_file) if key_file else None)
-        self.state_pub = self.create_publisher(TrustState, names.TRUST_STATE, STEP_QOS)
+        self.declare_parameter("checkpoint_dir", "", ParameterDescriptor(
+            description="directory of the run's durable state (set by the orchestrator); a restarted server "
+                        "resumes from it; empty = no checkpoints"))
+        self.checkpoint = open_checkpoint(self.get_parameter("checkpoint_dir").value, self.get_fully_qualified_name())
+        # with history, so that a restarted allocator or agent can catch up on trust too
+        self.state_pub = self.create_publisher(TrustState, names.TRUST_STATE, HISTORY_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, names.TRUST_MARKERS, 10)
         self.exit_publishers = [self.state_pub]
-        self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
-        self.create_subscription(TaskOutcomes, names.TASK_OUTCOMES, self._on_outcomes, STEP_QOS)
+        self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, HISTORY_QOS)
+        self.create_subscription(TaskOutcomes, names.TASK_OUTCOMES, partial(self._on_outcomes, via="history"),
+                                 HISTORY_QOS)
+        # A transient_local reader does not match a volatile writer, so a rogue publisher with default QoS would
+        # go unheard and uncounted; this volatile reader hears every writer. The world's messages arrive on both.
+        self.create_subscription(TaskOutcomes, names.TASK_OUTCOMES, partial(self._on_outcomes, via="live"), STEP_QOS)
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)
         self.create_service(ShouldAttemptTask, names.SHOULD_ATTEMPT_TASK, self._on_should_attempt)
         self.core: TrustServerCore | None = None
         self.run: int | None = None
+        self.seed = 0
+        #: the world's history can reach a restarted process before the latched RESET does
+        self.early: list = []
+        #: run -> last outcome sequence accepted before a restart; (run, sequence) let through since
+        self.resumed_sequences: dict[int, int] = {}
+        self.redelivered: set[tuple[int, int]] = set()
+        #: digest of an outcome message -> the subscriptions it came on
+        self.delivered: dict[bytes, set[str]] = {}
+        #: a restored TrustState (serialized) to publish again once every reader has matched
+        self.republish: bytes | None = None
+        self.readers_matched = False
         self.wall_timer(0.05, self._announce)
 
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -61,37 +102,93 @@ class TrustServerNode(TeamNode):
                 self.get_logger().warning(f"task outcomes: {self.verifier.summary()} in total")
             self.finish(0)
         elif msg.command == EpisodeControl.COMMAND_RESET and msg.run != self.run:
-            self.run = int(msg.run)
-            self.core = TrustServerCore(self.cfg, self.specs, int(msg.seed), self.run)
+            self.run, self.seed = int(msg.run), int(msg.seed)
+            self.core = TrustServerCore(self.cfg, self.specs, self.seed, self.run)
             self.snapshot = None
             self.next_step = 0              # the step whose trust we publish next
             self.states: dict[int, WorldState] = {}
             self.outcomes: dict[int, TaskOutcomes] = {}
+            self.republish = None
             self.new_run()
+            self._resume()
+            early, self.early = self.early, []
+            for handler, sample in early:
+                handler(sample)
+
+    def _resume(self) -> None:
+        """Carry on from this run's checkpoint, if an earlier process of ours left one."""
+        saved = self.checkpoint.load(self.run) if self.checkpoint is not None else None
+        if saved is None:
+            return
+        step, state = saved
+        if (state.get("seed"), state.get("model")) != (self.seed, self.model):
+            self.get_logger().warning(f"run {self.run}: checkpoint is for seed {state.get('seed')}, model "
+                                      f"{state.get('model')!r}, not seed {self.seed}, model {self.model!r}; "
+                                      f"starting the run afresh")
+            return
+        self.core.load_state_dict(state["core"])
+        self.verifier.last_sequence = dict(state["last_sequence"])
+        self.verifier.rejected = dict(state["rejected"])
+        self.resumed_sequences = dict(state["last_sequence"])
+        self.redelivered = set()
+        self.snapshot = state["snapshot"]
+        self.next_step = int(state["next_step"])
+        self.republish = state["trust_state"]
+        self.get_logger().warning(f"run {self.run}: resumed from the checkpoint of step {step}")
+
+    def _resume_state(self, trust_state: TrustState) -> dict:
+        """What _resume needs to carry on exactly after the step just computed."""
+        return {"seed": self.seed, "model": self.model, "core": self.core.state_dict(),
+                "last_sequence": dict(self.verifier.last_sequence), "rejected": dict(self.verifier.rejected),
+                "snapshot": self.snapshot, "next_step": self.next_step,
+                "trust_state": serialize_message(trust_state)}
 
     def _announce(self) -> None:
         # every agent and the allocator read /trust/state
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
         missing += self.unmatched([(self.state_pub, self.agent_readers + 1)])
         self.report_readiness(self.run, missing)
+        if self.run is not None and self._may_publish():
+            if self.republish is not None:
+                self.state_pub.publish(deserialize_message(self.republish, TrustState))
+                self.republish = None
+            self._advance()
+
+    def _may_publish(self) -> bool:
+        """Not before every reader of /trust/state has matched this process's
+        publisher: a restarted server has the world's history at once, and
+        what it published earlier would reach none of them. Once they have,
+        never hold again: a reader lost later (an agent cut off) must not stop
+        the team. (The world steps only once all are ready, so a first start
+        never waits here.)"""
+        if not self.readers_matched:
+            self.readers_matched = self.matched([(self.state_pub, self.agent_readers + 1)])
+        return self.readers_matched
 
     def _on_state(self, msg: WorldState) -> None:
-        if msg.run == self.run:
+        if self.run is None:
+            self.early.append((self._on_state, msg))
+        elif msg.run == self.run and msg.step >= self.next_step:
             self.run_started = True
             self.states[msg.step] = msg
             self._advance()
 
-    def _on_outcomes(self, msg: TaskOutcomes) -> None:
-        if not self._authentic(msg):
+    def _on_outcomes(self, msg: TaskOutcomes, via: str) -> None:
+        if self.run is None:
+            self.early.append((partial(self._on_outcomes, via=via), msg))
             return
-        if msg.run == self.run:
+        if not self._authentic(msg, via):
+            return
+        if msg.run == self.run and msg.step >= self.next_step - 1:
             self.outcomes[msg.step] = msg
             self._advance()
 
-    def _authentic(self, msg: TaskOutcomes) -> bool:
+    def _authentic(self, msg: TaskOutcomes, via: str) -> bool:
         """Only the world may change trust (mhmr_common.auth)."""
-        reason = self.verifier.check(bytes(msg.signature), msg.run, msg.step, msg.sequence,
-                                     convert.outcomes_from_msg(msg), [o.agent_id for o in msg.outcomes])
+        outcomes, agent_ids = convert.outcomes_from_msg(msg), [o.agent_id for o in msg.outcomes]
+        if self._twin(msg, outcomes, agent_ids, via) or self._redelivered(msg, outcomes, agent_ids):
+            return False
+        reason = self.verifier.check(bytes(msg.signature), msg.run, msg.step, msg.sequence, outcomes, agent_ids)
         if reason is None:
             return True
         self.get_logger().warning(
@@ -99,8 +196,36 @@ class TrustServerNode(TeamNode):
             f"{self.verifier.summary()} so far", throttle_duration_sec=1.0)
         return False
 
+    def _twin(self, msg: TaskOutcomes, outcomes, agent_ids, via: str) -> bool:
+        """The other subscription's copy of a message already handled: dropped
+        quietly. A copy on a subscription that had delivered it already was
+        sent twice, i.e. replayed, and goes on to be checked (and counted)."""
+        digest = hashlib.sha256(bytes(msg.signature) + auth.canonical_outcomes(
+            msg.run, msg.step, msg.sequence, outcomes, agent_ids)).digest()
+        seen = self.delivered.setdefault(digest, set())
+        twin = bool(seen) and via not in seen
+        seen.add(via)
+        while len(self.delivered) > TWIN_WINDOW:
+            del self.delivered[next(iter(self.delivered))]
+        return twin
+
+    def _redelivered(self, msg: TaskOutcomes, outcomes, agent_ids) -> bool:
+        """A genuine message this server had accepted before it restarted, sent
+        again from the world's history: it cannot change trust, so it is
+        dropped without counting it as a replay. Only its first copy."""
+        run, sequence = int(msg.run), int(msg.sequence)
+        if (not self.verifier.enabled or sequence > self.resumed_sequences.get(run, 0)
+                or (run, sequence) in self.redelivered):
+            return False
+        if not auth.verify(self.verifier.key, bytes(msg.signature), run, msg.step, sequence, outcomes, agent_ids):
+            return False
+        self.redelivered.add((run, sequence))
+        return True
+
     def _advance(self) -> None:
         """Publish trust k once state k and (for k > 0) outcomes k-1 are in."""
+        if self.republish is not None or not self._may_publish():
+            return  # after a restart the restored step goes out first, once the readers are there
         while True:
             k = self.next_step
             if k not in self.states or (k > 0 and k - 1 not in self.outcomes):
@@ -115,9 +240,13 @@ class TrustServerNode(TeamNode):
             self.next_step = k + 1
             stamp = sim_stamp(k, self.step_duration_s)
             n = len(self.specs)
-            self.state_pub.publish(convert.trust_state_to_msg(
+            msg = convert.trust_state_to_msg(
                 self.core.trust_table(), self.core.overall_trust(), [self.core.facets(i) for i in range(n)],
-                [self.core.direct_observations(i) for i in range(n)], self.specs, self.model, self.run, k, stamp))
+                [self.core.direct_observations(i) for i in range(n)], self.specs, self.model, self.run, k, stamp)
+            if self.checkpoint is not None:
+                # before publishing: any step a reader may have seen, a restarted server can publish again
+                self.checkpoint.save(self.run, k, self._resume_state(msg))
+            self.state_pub.publish(msg)
             if self.markers_pub.get_subscription_count():  # only for someone watching (RViz, Foxglove)
                 self.markers_pub.publish(self._markers(state, stamp))
 

@@ -1,0 +1,221 @@
+"""A team node SIGKILLed mid-episode is restarted and the episode is unchanged.
+
+The orchestrator restarts a dead team node (``Team.respawn``, like ros2
+launch's ``respawn``) and the node resumes from its checkpoint under
+``run_dir/state``, catching up on what it missed from the world's topics with
+history. The episode must then still give exactly the batch engine's metrics:
+a restart may cost time, never a different result. Restarts are bounded
+(``max_respawns``), and ``respawn=False`` keeps the old fail-fast behaviour.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import threading
+import time
+
+import pytest
+
+from mhmr_bringup.episode import Episode, run_episode
+from mhmr_bringup.orchestrator import Team, TeamError
+from mhmr_common import names
+from mhmr_common.checkpoint import Checkpoint
+from mhmr_common.config import load_config
+
+SEED = 11
+TEAM, MODEL = "2h2r", "ect"
+EPISODE_TIMEOUT_S = 240.0
+#: the kill comes once the trust server has published this step (well under way, far from the end)
+KILL_AFTER_STEP = 40
+#: steps after the kill without any should_attempt_task call (see quiet_step)
+QUIET_STEPS = 15
+# A node restart takes seconds (Python start-up, DDS discovery). While a node is
+# down, the agents cannot act, and the world would turn an agent that is silent
+# for action_timeout_s (10 s by default) into a WAIT, changing the episode; 60 s
+# is far longer than any restart, so the world simply waits for the team.
+WORLD_PARAMS = {"action_timeout_s": 60.0}
+
+
+def assert_identical(ros: dict, batch: dict) -> None:
+    assert set(ros) == set(batch)
+    differing = {k: (ros[k], batch[k]) for k in batch
+                 if not (ros[k] == batch[k] or (isinstance(ros[k], float) and math.isnan(ros[k])
+                                                and math.isnan(batch[k])))}
+    assert not differing, f"ROS vs batch differ: {differing}"
+
+
+def quiet_step(cfg: dict, seed: int, after: int, quiet: int) -> int:
+    """The first step >= ``after`` from which no agent calls should_attempt_task
+    for ``quiet`` steps (from the batch episode, which makes the same calls).
+
+    rclpy does not resend a service request: one in flight when the trust
+    server dies is never answered, and its agent would wait out the world's
+    action timeout. Killing the server in a quiet stretch keeps that out of a
+    test of the server's own restart.
+    """
+    episode = Episode(cfg, seed, 0)
+    asked: set[int] = set()
+    should_attempt = episode.trust.should_attempt
+
+    def counting(agent, poi_id, step, snapshot):
+        asked.add(step)
+        return should_attempt(agent, poi_id, step, snapshot)
+
+    episode.trust.should_attempt = counting
+    while not episode.world.done:
+        episode.step()
+    last = episode.world.step
+    for k in range(after, last - quiet):
+        if not asked & set(range(k, k + quiet + 1)):
+            return k
+    raise AssertionError(f"no {quiet} steps without should_attempt_task after step {after} in {last} steps")
+
+
+def trust_checkpoint_step(team: Team, run: int = 0) -> int:
+    """The last step the trust server saved (-1 before its first save)."""
+    path = team.state_dir / f"{names.TRUST_SERVER_NODE}.sqlite"
+    if not path.exists():
+        return -1
+    checkpoint = Checkpoint(path)
+    try:
+        saved = checkpoint.load(run)
+    finally:
+        checkpoint.close()
+    return -1 if saved is None else saved[0]
+
+
+def wait_until(predicate, timeout_s: float, what: str, team: Team):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        world = team.child("world").popen
+        if world.poll() is not None:
+            raise AssertionError(f"the world exited ({world.returncode}) before {what}")
+        time.sleep(0.01)
+    raise AssertionError(f"no {what} within {timeout_s:.0f} s; logs in {team.run_dir / 'logs'}")
+
+
+class StallWatcher(threading.Thread):
+    """Notes when the trust server saves ``step``: by then the team is past
+    the steps that were under way when a node was killed."""
+
+    def __init__(self, team: Team, step: int):
+        super().__init__(daemon=True)
+        self.team, self.step = team, step
+        self.moving_at: float | None = None
+        self.done = threading.Event()
+        self.start()
+
+    def run(self) -> None:
+        while not self.done.is_set() and self.moving_at is None:
+            if trust_checkpoint_step(self.team) >= self.step:
+                self.moving_at = time.monotonic()
+            self.done.wait(0.02)
+
+    def stop(self) -> None:
+        self.done.set()
+        self.join()
+
+
+TARGETS = ["trust_server", "allocator", "uav_1"]
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("target", TARGETS)
+def test_killed_node_is_restarted_and_the_episode_is_unchanged(target, tmp_path, capfd):
+    cfg = load_config(TEAM, MODEL)
+    expected = run_episode(cfg, SEED, 0).row()
+    kill_at = quiet_step(cfg, SEED, KILL_AFTER_STEP, QUIET_STEPS)
+    with Team(cfg, SEED, 0, 1, "process", run_dir=tmp_path / "run", world_params=WORLD_PARAMS) as team:
+        wait_until(lambda: trust_checkpoint_step(team) >= kill_at, EPISODE_TIMEOUT_S,
+                   f"trust server checkpoint of step {kill_at}", team)
+        victim = team.child(target).popen
+        os.killpg(victim.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        killed_at = trust_checkpoint_step(team)
+        watcher = StallWatcher(team, killed_at + 2)
+        try:
+            rows = team.wait(timeout_s=EPISODE_TIMEOUT_S)
+        finally:
+            watcher.stop()
+        log = team.child(target).log_path.read_text(errors="replace")
+        assert team.child(target).popen is not victim
+    assert team.respawns == {target: 1}
+    assert "--- respawned after signal SIGKILL (1 of 5)" in log
+    if target == "trust_server":
+        assert "resumed from the checkpoint of step" in log, log
+        # the world's history sends outcomes it had already folded in: not rogue replays
+        assert "rejected" not in log, log
+    assert f"mhmr: {target} exited with signal SIGKILL; restarted (1 of 5)" in capfd.readouterr().err
+    if watcher.moving_at is not None:  # a measurement for the record (pytest -s), not an assertion
+        print(f"{target} SIGKILLed at trust step {killed_at}: "
+              f"the team was stepping again {watcher.moving_at - killed:.1f} s later")
+    assert len(rows) == 1, rows
+    try:
+        assert_identical(rows[0], expected)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc} ({target} killed at trust step {killed_at}, quiet window from {kill_at})") from None
+
+
+class CrashingAllocator(Team):
+    """A team whose allocator process dies as soon as it starts."""
+
+    def plan(self):
+        children = super().plan()
+        for child in children:
+            if child.name == "allocator":
+                child.argv = [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGKILL)"]
+        return children
+
+
+@pytest.mark.timeout(180)
+def test_restarts_stop_after_max_respawns(tmp_path, capfd):
+    team = CrashingAllocator(load_config(TEAM, MODEL), SEED, 0, 1, run_dir=tmp_path / "run", max_respawns=2)
+    with team:
+        with pytest.raises(TeamError) as failure:
+            team.wait(timeout_s=120.0)
+    message = str(failure.value)
+    log_path = team.child("allocator").log_path
+    assert message == f"allocator exited with signal SIGKILL after 2 restarts (max_respawns 2); log: {log_path}"
+    assert team.respawns == {"allocator": 2}
+    log = log_path.read_text()
+    assert [line for line in log.splitlines() if line.startswith("---")] == [
+        "--- respawned after signal SIGKILL (1 of 2)", "--- respawned after signal SIGKILL (2 of 2)"]
+    err = capfd.readouterr().err
+    assert [line for line in err.splitlines() if line.startswith("mhmr: allocator")] == [
+        "mhmr: allocator exited with signal SIGKILL; restarted (1 of 2)",
+        "mhmr: allocator exited with signal SIGKILL; restarted (2 of 2)"]
+
+
+@pytest.mark.timeout(180)
+def test_without_respawn_the_first_death_fails_the_run(tmp_path, capfd):
+    team = CrashingAllocator(load_config(TEAM, MODEL), SEED, 0, 1, run_dir=tmp_path / "run", respawn=False)
+    with team:
+        with pytest.raises(TeamError) as failure:
+            team.wait(timeout_s=120.0)
+    log_path = team.child("allocator").log_path
+    assert str(failure.value) == f"allocator exited with signal SIGKILL; log: {log_path}"
+    assert team.respawns == {}
+    assert "respawned" not in log_path.read_text()
+    assert "restarted" not in capfd.readouterr().err
+
+
+@pytest.mark.parametrize("layout,agents", [("process", ["human_1", "human_2", "uav_1", "ugv_1"]),
+                                           ("single", ["agents"])])
+def test_every_team_node_gets_the_checkpoint_dir_and_only_team_nodes_restart(layout, agents, tmp_path):
+    extra = ("recorder", [sys.executable, "-c", "pass"], "")
+    team = Team(load_config(TEAM, MODEL), SEED, 0, 1, layout, run_dir=tmp_path / "run", extra_children=[extra])
+    try:
+        wanted = f"checkpoint_dir:={tmp_path / 'run' / 'state'}"
+        given = {c.name: wanted in c.argv for c in team.plan()}
+        restartable = {c.name: c.restartable for c in team.plan()}
+    finally:
+        team.stop()  # nothing started; releases the domain
+    team_nodes = {"trust_server", "allocator", *agents}
+    assert set(given) == team_nodes | {"world", "recorder"}
+    assert given == {name: name in team_nodes for name in given}
+    assert restartable == given
