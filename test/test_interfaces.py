@@ -44,6 +44,10 @@ est = M.TrustEstimate(agent=3, agent_id="uav_1", trust=0.6, pooled_by_task=[0.1 
 sizes["TrustState"] = rt(M.TrustState(run=1, step=4, model="ect", estimates=[est, est]))
 sizes["Assignments"] = rt(M.Assignments(run=1, step=4, assignments=[
     M.Assignment(agent=0, agent_id="human_1", poi_id=-1), M.Assignment(agent=3, agent_id="uav_1", poi_id=7)]))
+view = M.AgentView(run=1, step=4, agent=agent, poi_id=7, has_target=True, target=poi, trust=0.625,
+                   reward_complexity=3)
+view.header.frame_id = "map"
+sizes["AgentView"] = rt(view)
 em = M.EpisodeMetrics(run=1, seed=2**63 + 5, model="ect", team="5h5r", terrain="flat")
 for i, name in enumerate(n for n in em.get_fields_and_field_types() if em.get_fields_and_field_types()[n] == "double"):
     setattr(em, name, 0.5 + i)
@@ -68,7 +72,7 @@ consts["command"] = [M.EpisodeControl.COMMAND_RESET, M.EpisodeControl.COMMAND_ST
                      M.EpisodeControl.COMMAND_STOP]
 fields = {name: getattr(M, name).get_fields_and_field_types() for name in
           ["Poi", "AgentState", "WorldState", "AgentAction", "TaskOutcome", "TaskOutcomes",
-           "TrustEstimate", "TrustState", "Assignment", "Assignments", "EpisodeMetrics",
+           "TrustEstimate", "TrustState", "Assignment", "Assignments", "AgentView", "EpisodeMetrics",
            "EpisodeControl", "Heartbeat"]}
 fields["ShouldAttemptTask_Request"] = S.ShouldAttemptTask.Request.get_fields_and_field_types()
 fields["ShouldAttemptTask_Response"] = S.ShouldAttemptTask.Response.get_fields_and_field_types()
@@ -125,6 +129,8 @@ def test_fields_mirror_protocol_records(generated):
     assert fields["WorldState"]["pois"] == "sequence<mhmr_interfaces/Poi>"
     assert fields["TaskOutcomes"]["signature"] == "sequence<uint8>"
     assert fields["TrustEstimate"]["pooled_by_task"] == "double[9]"
+    assert fields["AgentView"]["agent"] == "mhmr_interfaces/AgentState"
+    assert fields["AgentView"]["target"] == "mhmr_interfaces/Poi"
     metrics = fields["EpisodeMetrics"]
     for name in ("success_rate", "mean_completion_time_s", "allocation_efficiency",
                  "throughput", "collisions_per_step", "trust_overrides", "failed_attempts"):
@@ -138,12 +144,13 @@ def test_fields_mirror_protocol_records(generated):
     # Every protocol record field has a counterpart (positions become geometry_msgs/Point).
     import dataclasses
     for record, msg in ((protocol.Poi, "Poi"), (protocol.TaskOutcome, "TaskOutcome"),
-                        (protocol.AgentAction, "AgentAction"), (protocol.Assignment, "Assignment")):
+                        (protocol.AgentAction, "AgentAction"), (protocol.Assignment, "Assignment"),
+                        (protocol.AgentView, "AgentView")):
         for f in dataclasses.fields(record):
             if msg == "Assignment" and f.name == "step":
                 assert "step" in fields["Assignments"]  # carried once per step
                 continue
-            name = {"x": "position", "y": "position", "kind": "action"}.get(f.name, f.name)
+            name = {"x": "position", "y": "position", "kind": "action", "me": "agent"}.get(f.name, f.name)
             assert name in fields[msg], f"{msg} lacks {f.name}"
 
 

@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrustState.msg"
   "msg/Assignment.msg"
   "msg/Assignments.msg"
+  "msg/AgentView.msg"
   "msg/EpisodeMetrics.msg"
   "msg/EpisodeControl.msg"
   "msg/Heartbeat.msg"

@@ -1,18 +1,32 @@
 """Allocator node: the team's task board (SPEC section 7).
 
 For step k it waits for ``/world/state`` k and ``/trust/state`` k and then
-publishes ``/allocator/assignments`` k, once, before any agent acts (agents
-wait for it). Assignments are a pure function of the board and those two
-messages, so the ROS mode allocates exactly as the batch engine does.
+publishes ``/allocator/assignments`` k, once, before any agent acts. Right
+after, it sends each agent its own ``/<agent>/view`` k (``AgentView``: its
+state, its assigned POI, the one trust value its Q state reads), so agents
+never decode the whole team's state and trust: that decoding, 20 times over,
+was most of the cost of a step.
+
+Assignments are a pure function of the board and those two messages, so the
+ROS mode allocates exactly as the batch engine does. With ``checkpoint_dir``
+set, the board and what was published for step k are saved before they go
+out; a restarted allocator restores them, sends them again (readers drop
+steps they already have) and catches up from the world's and the trust
+server's history.
 """
 from __future__ import annotations
 
 import sys
 
+from mhmr_interfaces.msg import AgentView as AgentViewMsg
 from mhmr_interfaces.msg import Assignments, EpisodeControl, TrustState, WorldState
+from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
-from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.checkpoint import open_checkpoint
+from mhmr_common.protocol import agent_view
+from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes,
+                                  use_sim_time)
 from mhmr_common.team import build_team
 
 from .core import Allocator
@@ -23,10 +37,18 @@ class AllocatorNode(TeamNode):
         super().__init__(names.ALLOCATOR_NODE)
         use_sim_time(self)
         self.specs = build_team(self.cfg)
+        self.declare_parameter("checkpoint_dir", "", ParameterDescriptor(
+            description="directory of the durable state (SQLite) a restarted allocator resumes from; "
+                        "empty = no checkpoints"))
+        self.checkpoint = open_checkpoint(self.get_parameter("checkpoint_dir").value, self.get_fully_qualified_name())
         self.pub = self.create_publisher(Assignments, names.ASSIGNMENTS, STEP_QOS)
-        self.exit_publishers = [self.pub]
-        self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
-        self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, STEP_QOS)
+        # latched, depth 1: a restarted agent gets its latest view at once
+        self.view_pubs = [self.create_publisher(AgentViewMsg, names.agent_topic(s.name, names.AGENT_VIEW), LATCHED_QOS)
+                          for s in self.specs]
+        self.exit_publishers = [self.pub, *self.view_pubs]
+        # with history: after a restart, the steps published while we were down
+        self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, HISTORY_QOS)
+        self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, HISTORY_QOS)
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)
         self.core = Allocator(self.cfg, self.specs)
         self.run: int | None = None
@@ -42,10 +64,22 @@ class AllocatorNode(TeamNode):
             self.trust: dict[int, TrustState] = {}
             self.next_step = 0
             self.new_run()
+            self._restore()
+
+    def _restore(self) -> None:
+        saved = self.checkpoint.load(self.run) if self.checkpoint is not None else None
+        if saved is None:
+            return
+        step, state = saved
+        self.core.load_state_dict(state["board"])
+        self.next_step = step + 1
+        self.run_started = True  # mid-episode: no readiness round, the world is already stepping
+        self.get_logger().warning(f"run {self.run}: resumed from the checkpoint of step {step}")
+        self._publish(step, state["assignments"], state["views"])
 
     def _announce(self) -> None:
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
-        missing += self.unmatched([(self.pub, self.agent_readers)])
+        missing += self.unmatched([(pub, 1) for pub in self.view_pubs])
         self.report_readiness(self.run, missing)
 
     def _on_state(self, msg: WorldState) -> None:
@@ -65,12 +99,21 @@ class AllocatorNode(TeamNode):
             snapshot = convert.world_state_from_msg(self.states.pop(k))
             table = convert.trust_table_from_msg(self.trust.pop(k), len(self.specs))
             assignments = self.core.assign(snapshot, table)
-            self.pub.publish(convert.assignments_to_msg(assignments, self.specs, self.run, k,
-                                                        sim_stamp(k, self.step_duration_s)))
+            views = [agent_view(snapshot, a.agent, a.poi_id, table) for a in assignments]
+            if self.checkpoint is not None:  # before anything goes out: a restart re-sends, never skips
+                self.checkpoint.save(self.run, k, {"board": self.core.state_dict(), "assignments": assignments,
+                                                   "views": views})
+            self._publish(k, assignments, views)
             self.next_step = k + 1
         for buffer in (self.states, self.trust):  # a final (done) trust state has no assignment to wait for
             for old in [s for s in buffer if s < self.next_step]:
                 del buffer[old]
+
+    def _publish(self, k: int, assignments, views) -> None:
+        stamp = sim_stamp(k, self.step_duration_s)
+        self.pub.publish(convert.assignments_to_msg(assignments, self.specs, self.run, k, stamp))
+        for view in views:
+            self.view_pubs[view.me.index].publish(convert.agent_view_to_msg(view, self.specs[view.me.index], stamp))
 
 
 def main(args: list[str] | None = None) -> None:

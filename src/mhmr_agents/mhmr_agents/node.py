@@ -1,11 +1,18 @@
 """Agent node: one human or robot choosing move / perform / wait (SPEC 4, 8).
 
-Lives in its agent's namespace (``/uav_1``) and publishes on the relative
-``action``. For step k it needs three inputs: ``/world/state`` k,
-``/allocator/assignments`` k and ``/trust/state`` k; they arrive in any order,
-so each is kept by step until all three are there. Before a PERFORM within
-reach it calls ``/trust_server/should_attempt_task`` asynchronously and sends
-its action from the reply's callback: no callback ever blocks.
+Lives in its agent's namespace (``/uav_1``): it reads its own ``view`` (the
+allocator's ``AgentView`` of step k: its state, its assigned POI, its pooled
+trust) and publishes ``action``. Before a PERFORM within reach it calls
+``/trust_server/should_attempt_task`` asynchronously and sends its action
+from the reply's callback: no callback ever blocks. A request with no reply
+after ``RETRY_S`` (the trust server died and is being restarted) is sent
+again once the service is back.
+
+With ``checkpoint_dir`` set, the Q-table, the pending transition and the
+action of step k are saved before the action goes out. A restarted agent
+resumes from there: its latched view tells it the current step; if it
+already acted on it, it sends that action again (the world keeps one per
+agent and step), otherwise it decides as it would have.
 
 ``main`` runs one agent per process; ``main_single`` runs every agent of the
 team in one process on one EventsExecutor (``--ros-args -p agents:=a,b,c``).
@@ -13,23 +20,28 @@ team in one process on one EventsExecutor (``--ros-args -p agents:=a,b,c``).
 from __future__ import annotations
 
 import sys
+import time
 
-import numpy as np
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
-from mhmr_interfaces.msg import Assignments, EpisodeControl, TrustState, WorldState
+from mhmr_interfaces.msg import AgentView as AgentViewMsg
+from mhmr_interfaces.msg import EpisodeControl
 from mhmr_interfaces.srv import ShouldAttemptTask
 from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
-from mhmr_common.protocol import AttemptDecision, WorldSnapshot
+from mhmr_common.checkpoint import open_checkpoint
+from mhmr_common.protocol import AgentAction, AttemptDecision
 from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import Decision, QAgent
 
+#: wall seconds without a should_attempt_task reply before the request is sent again
+RETRY_S = 1.0
+
 
 class AgentNode(TeamNode):
-    def __init__(self, agent_id: str | None = None, own_inputs: bool = True, **kwargs):
+    def __init__(self, agent_id: str | None = None, **kwargs):
         namespace = f"/{agent_id}" if agent_id else ""
         super().__init__(names.AGENT_NODE, namespace=namespace, **kwargs)
         use_sim_time(self)
@@ -40,34 +52,46 @@ class AgentNode(TeamNode):
             raise SystemExit(f"error: agent namespace /{name} is not in team {self.cfg['team']['name']} "
                              f"(allowed: {', '.join(by_name)})")
         self.spec = by_name[name]
+        self.declare_parameter("checkpoint_dir", "", ParameterDescriptor(
+            description="directory of the durable state (SQLite) a restarted agent resumes from; "
+                        "empty = no checkpoints"))
+        self.checkpoint = open_checkpoint(self.get_parameter("checkpoint_dir").value, self.get_fully_qualified_name())
         self.action_pub = self.create_publisher(AgentActionMsg, names.AGENT_ACTION, STEP_QOS)
         self.client = self.create_client(ShouldAttemptTask, names.SHOULD_ATTEMPT_TASK)
         self.exit_publishers = [self.action_pub]
-        if own_inputs:
-            TeamInputs(self, [self])
+        self.create_subscription(AgentViewMsg, names.AGENT_VIEW, self._on_view, LATCHED_QOS)
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)
         self.run: int | None = None
-        self.seed = 0
         self.core: QAgent | None = None
-        self._reset_buffers()
+        self.acted = -1                                  # last step we decided on
+        self.sent: AgentAction | None = None             # the action we sent for step ``acted``
+        self.asking: tuple[Decision, ShouldAttemptTask.Request, float] | None = None  # awaiting a reply
         self.wall_timer(0.05, self._announce)
-
-    def _reset_buffers(self) -> None:
-        self.states: dict[int, WorldSnapshot] = {}
-        self.assignments: dict[int, int] = {}
-        self.trust: dict[int, np.ndarray] = {}
-        self.acted = -1
-        self.new_run()
+        self.wall_timer(RETRY_S / 4, self._retry)
 
     # ------------------------------------------------------------------ episode lifecycle
     def _on_control(self, msg: EpisodeControl) -> None:
         if msg.command == EpisodeControl.COMMAND_STOP:
             self.finish(0)
         elif msg.command == EpisodeControl.COMMAND_RESET and msg.run != self.run:
-            q = self.core.q if (self.core is not None and self.cfg["agents"]["carry_q"]) else None
-            self.run, self.seed = int(msg.run), int(msg.seed)
-            self.core = QAgent(self.cfg, self.spec, self.seed, self.run, q)
-            self._reset_buffers()
+            run, seed = int(msg.run), int(msg.seed)
+            saved = self.checkpoint.load(run) if self.checkpoint is not None else None
+            q = None
+            if self.cfg["agents"]["carry_q"]:
+                if self.core is not None:
+                    q = self.core.q
+                elif saved is None and self.checkpoint is not None and (before := self.checkpoint.load(run - 1)):
+                    q = QAgent.q_from_state_dict(before[1]["core"])  # restarted between two runs
+            self.run, self.seed = run, seed
+            self.core = QAgent(self.cfg, self.spec, seed, run, q)
+            self.acted, self.sent, self.asking = -1, None, None
+            self.new_run()
+            if saved is not None:
+                step, state = saved
+                self.core.load_state_dict(state["core"])
+                self.acted, self.sent = step, state["action"]
+                self.run_started = True  # mid-episode: the world is already stepping
+                self.get_logger().warning(f"run {run}: resumed from the checkpoint of step {step}")
 
     def _announce(self) -> None:
         """READY once our action reaches the world and the trust server answers."""
@@ -77,82 +101,61 @@ class AgentNode(TeamNode):
             missing.append(f"service {names.SHOULD_ATTEMPT_TASK}")
         self.report_readiness(self.run, missing)
 
-    # ------------------------------------------------------------------ inputs of step k
-    def on_state(self, run: int, snapshot: WorldSnapshot) -> None:
-        if run == self.run and not snapshot.done:
-            self.run_started = True
-            self.states[snapshot.step] = snapshot
-            self._try_act(snapshot.step)
-
-    def on_assignments(self, run: int, step: int, by_agent: dict[int, int]) -> None:
-        if run == self.run and self.spec.index in by_agent:
-            self.assignments[step] = by_agent[self.spec.index]
-            self._try_act(step)
-
-    def on_trust(self, run: int, step: int, table: np.ndarray) -> None:
-        if run == self.run:
-            self.trust[step] = table
-            self._try_act(step)
-
-    def _try_act(self, k: int) -> None:
-        if k <= self.acted or k not in self.states or k not in self.assignments or k not in self.trust:
+    # ------------------------------------------------------------------ step k
+    def _on_view(self, msg: AgentViewMsg) -> None:
+        if msg.run != self.run or self.core is None or msg.step < self.acted:
             return
-        self.acted = k
-        snapshot, poi_id, table = self.states.pop(k), self.assignments.pop(k), self.trust.pop(k)
-        for buffer in (self.states, self.assignments, self.trust):  # drop anything older
-            for old in [s for s in buffer if s < k]:
-                del buffer[old]
-        decision = self.core.decide(snapshot, poi_id, table)
+        if msg.step == self.acted:
+            # a view we already acted on (the allocator or this agent restarted): say it again
+            if self.sent is not None and self.sent.step == self.acted:
+                self._publish(self.sent)
+            return
+        self.run_started = True
+        self.acted = int(msg.step)
+        decision = self.core.decide_view(convert.agent_view_from_msg(msg))
         if not decision.needs_trust_check:
             self._send(decision, None)
             return
-        request = ShouldAttemptTask.Request(agent_id=self.spec.name, poi_id=decision.poi_id, step=k)
+        request = ShouldAttemptTask.Request(agent_id=self.spec.name, poi_id=decision.poi_id, step=decision.step)
+        self.asking = (decision, request, time.monotonic())
+        self._ask(decision, request)
+
+    def _ask(self, decision: Decision, request) -> None:
         run = self.run
         self.client.call_async(request).add_done_callback(lambda future: self._on_reply(run, decision, future))
 
-    def _on_reply(self, run: int, decision: Decision, future) -> None:
-        if run != self.run:
+    def _retry(self) -> None:
+        """A request sent to a trust server that died is lost: send it again to
+        the one that replaces it (the first reply to come back is used)."""
+        if self.asking is None or time.monotonic() - self.asking[2] < RETRY_S or not self.client.service_is_ready():
             return
+        decision, request, _ = self.asking
+        self.asking = (decision, request, time.monotonic())
+        self.get_logger().warning(f"step {decision.step}: no reply from {names.SHOULD_ATTEMPT_TASK}; asking again")
+        self._ask(decision, request)
+
+    def _on_reply(self, run: int, decision: Decision, future) -> None:
+        if run != self.run or self.asking is None or self.asking[0] is not decision:
+            return  # a late answer to a request already answered
         reply = None
         try:
             r = future.result()
             reply = AttemptDecision(bool(r.attempt), r.trust, r.threshold, r.reason)
-        except Exception as exc:  # a dead trust server must not kill the agent: act on the Q choice
+        except Exception as exc:  # a failing trust server must not kill the agent: act on the Q choice
             self.get_logger().warning(f"should_attempt_task failed ({exc}); acting without it")
         self._send(decision, reply)
 
     def _send(self, decision: Decision, reply: AttemptDecision | None) -> None:
+        self.asking = None
         action = self.core.finish(decision, reply)
+        if self.checkpoint is not None:  # before it goes out: a restart re-sends, never decides twice
+            self.checkpoint.save(self.run, decision.step, {"core": self.core.state_dict(), "action": action})
+        self.sent = action
+        self._publish(action)
+
+    def _publish(self, action: AgentAction) -> None:
         self.action_pub.publish(convert.action_to_msg(action, self.run, self.spec.name,
-                                                      sim_stamp(decision.step, self.step_duration_s)))
-
-
-class TeamInputs:
-    """The three per-step inputs, subscribed once and converted once, for every
-    agent node of this process. With all agents in one process this turns 20
-    deserialisations and conversions of each message into one."""
-
-    def __init__(self, node: TeamNode, agents: list[AgentNode]):
-        self.agents = agents
-        self.n_agents = len(agents[0].specs)
-        node.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
-        node.create_subscription(Assignments, names.ASSIGNMENTS, self._on_assignments, STEP_QOS)
-        node.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, STEP_QOS)
-
-    def _on_state(self, msg: WorldState) -> None:
-        snapshot = convert.world_state_from_msg(msg)
-        for agent in self.agents:
-            agent.on_state(int(msg.run), snapshot)
-
-    def _on_assignments(self, msg: Assignments) -> None:
-        by_agent = {int(a.agent): int(a.poi_id) for a in msg.assignments}
-        for agent in self.agents:
-            agent.on_assignments(int(msg.run), int(msg.step), by_agent)
-
-    def _on_trust(self, msg: TrustState) -> None:
-        table = convert.trust_table_from_msg(msg, self.n_agents)
-        for agent in self.agents:
-            agent.on_trust(int(msg.run), int(msg.step), table)
+                                                      sim_stamp(action.step, self.step_duration_s)))
 
 
 def main(args: list[str] | None = None) -> None:
@@ -172,9 +175,7 @@ def main_single(args: list[str] | None = None) -> None:
             from mhmr_common.config import read_yaml
             wanted = [s.name for s in build_team(read_yaml(probe.get_parameter("config_file").value))]
         probe.destroy_node()
-        agents = [AgentNode(agent_id, own_inputs=False) for agent_id in wanted]
-        TeamInputs(agents[0], agents)
-        return agents
+        return [AgentNode(agent_id) for agent_id in wanted]
     sys.exit(spin_nodes(make, args))
 
 

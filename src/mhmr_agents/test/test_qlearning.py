@@ -9,7 +9,8 @@ import pytest
 
 from mhmr_agents.core import Decision, QAgent
 from mhmr_common.config import load_config
-from mhmr_common.protocol import ActionKind, AgentSpec, AgentState, AttemptDecision, Event, Poi, WorldSnapshot
+from mhmr_common.protocol import (ActionKind, AgentSpec, AgentState, AttemptDecision, Event, Poi, WorldSnapshot,
+                                  agent_view)
 
 MOVE, PERFORM, WAIT = ActionKind.MOVE, ActionKind.PERFORM, ActionKind.WAIT
 SPEC = AgentSpec(0, "human_1", "human", 1.0, 10.0)
@@ -107,16 +108,21 @@ REWARDS = {"success_per_complexity": 2.0, "failure": -0.5, "move": -0.01, "waste
 ])
 def test_reward_per_event(event, expected):
     a = make_agent(rewards=REWARDS)
-    assert a.reward(event, snap(0, me()), 0) == expected
+    assert a.reward(event, 1) == expected
 
 
 @pytest.mark.parametrize("complexity", [1, 2, 3])
 def test_success_reward_scales_with_complexity(complexity):
     a = make_agent(rewards=REWARDS)
     # 2.0 per complexity unit
-    assert a.reward(Event.SUCCEEDED, snap(0, me(), [poi(complexity=complexity)]), 0) == 2.0 * complexity
-    # an unknown POI counts as complexity 1
-    assert a.reward(Event.SUCCEEDED, snap(0, me(), [poi(complexity=complexity)]), -1) == 2.0
+    assert a.reward(Event.SUCCEEDED, complexity) == 2.0 * complexity
+
+
+@pytest.mark.parametrize("last_event_poi, expected", [(0, 3), (1, 1), (-1, 1), (7, 1)])
+def test_the_view_carries_the_complexity_of_the_last_events_poi(last_event_poi, expected):
+    # an unknown POI (none, or out of range) counts as complexity 1
+    s = snap(0, me(last_event=Event.SUCCEEDED, last_event_poi=last_event_poi), [poi(complexity=3), poi(complexity=1)])
+    assert agent_view(s, 0, 0, None).reward_complexity == expected
 
 
 # ====================================================================== TD update

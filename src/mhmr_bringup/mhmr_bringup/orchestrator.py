@@ -107,15 +107,12 @@ class Team:
         extra_ready = ",".join(node for _, _, node in self.extra_children if node)
         if extra_ready:
             world["extra_ready_nodes"] = extra_ready
-        # the single layout shares one set of input subscriptions among all agents
-        readers = {"agent_readers": 1} if self.layout == "single" else {}
-        world.update(readers)
         children = [
             Child("world", self._python("mhmr_world.node", self._ros_args(world, str(ros_dir / "world.yaml"), log_level="info")),
                   logs / "world.log"),
-            Child("trust_server", self._python("trust_server.node", self._ros_args({**key, **readers})),
+            Child("trust_server", self._python("trust_server.node", self._ros_args(key)),
                   logs / "trust_server.log"),
-            Child("allocator", self._python("allocator.node", self._ros_args(readers)), logs / "allocator.log"),
+            Child("allocator", self._python("allocator.node", self._ros_args({})), logs / "allocator.log"),
         ]
         specs = build_team(self.cfg)
         if self.layout == "single":

@@ -13,6 +13,7 @@ import numpy as np
 from geometry_msgs.msg import Point
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import AgentState as AgentStateMsg
+from mhmr_interfaces.msg import AgentView as AgentViewMsg
 from mhmr_interfaces.msg import Assignment as AssignmentMsg
 from mhmr_interfaces.msg import Assignments as AssignmentsMsg
 from mhmr_interfaces.msg import Poi as PoiMsg
@@ -23,8 +24,8 @@ from mhmr_interfaces.msg import TrustState as TrustStateMsg
 from mhmr_interfaces.msg import WorldState as WorldStateMsg
 
 from .names import MAP_FRAME
-from .protocol import (KINDS, ActionKind, AgentAction, AgentSpec, AgentState, Assignment, Event, Poi, TaskOutcome,
-                       WorldSnapshot)
+from .protocol import (KINDS, ActionKind, AgentAction, AgentSpec, AgentState, AgentView, Assignment, Event, Poi,
+                       TaskOutcome, WorldSnapshot)
 
 
 def _point(x: float, y: float) -> Point:
@@ -41,31 +42,51 @@ def poi_from_msg(m: PoiMsg) -> Poi:
                bool(m.done), int(m.performer))
 
 
+def agent_state_to_msg(a: AgentState, spec: AgentSpec) -> AgentStateMsg:
+    return AgentStateMsg(
+        index=a.index, name=spec.name, kind=KINDS.index(spec.kind), position=_point(a.x, a.y),
+        speed_mps=spec.speed_mps, sensing_range_m=spec.sensing_range_m, supervisor=spec.supervisor,
+        skills=list(a.skills), target_poi=a.target_poi, performing_poi=a.performing_poi,
+        busy_steps_left=a.busy_steps_left, lost=a.lost, last_event=int(a.last_event),
+        last_event_poi=a.last_event_poi, distance_m=a.distance_m)
+
+
+def agent_state_from_msg(a: AgentStateMsg) -> AgentState:
+    return AgentState(
+        index=int(a.index), x=a.position.x, y=a.position.y, skills=tuple(float(v) for v in a.skills),
+        target_poi=int(a.target_poi), performing_poi=int(a.performing_poi), busy_steps_left=int(a.busy_steps_left),
+        lost=bool(a.lost), last_event=Event(a.last_event), last_event_poi=int(a.last_event_poi),
+        distance_m=a.distance_m)
+
+
 def world_state_to_msg(s: WorldSnapshot, specs: Sequence[AgentSpec], stamp) -> WorldStateMsg:
     msg = WorldStateMsg(step=s.step, run=s.run, terrain=s.terrain, done=s.done,
                         pois=[poi_to_msg(p) for p in s.pois])
     msg.header.stamp = stamp
     msg.header.frame_id = MAP_FRAME
-    agents = []
-    for a, spec in zip(s.agents, specs):
-        agents.append(AgentStateMsg(
-            index=a.index, name=spec.name, kind=KINDS.index(spec.kind), position=_point(a.x, a.y),
-            speed_mps=spec.speed_mps, sensing_range_m=spec.sensing_range_m, supervisor=spec.supervisor,
-            skills=list(a.skills), target_poi=a.target_poi, performing_poi=a.performing_poi,
-            busy_steps_left=a.busy_steps_left, lost=a.lost, last_event=int(a.last_event),
-            last_event_poi=a.last_event_poi, distance_m=a.distance_m))
-    msg.agents = agents
+    msg.agents = [agent_state_to_msg(a, spec) for a, spec in zip(s.agents, specs)]
     return msg
 
 
 def world_state_from_msg(m: WorldStateMsg) -> WorldSnapshot:
-    agents = tuple(AgentState(
-        index=int(a.index), x=a.position.x, y=a.position.y, skills=tuple(float(v) for v in a.skills),
-        target_poi=int(a.target_poi), performing_poi=int(a.performing_poi), busy_steps_left=int(a.busy_steps_left),
-        lost=bool(a.lost), last_event=Event(a.last_event), last_event_poi=int(a.last_event_poi),
-        distance_m=a.distance_m) for a in m.agents)
+    agents = tuple(agent_state_from_msg(a) for a in m.agents)
     return WorldSnapshot(int(m.run), int(m.step), m.terrain, tuple(poi_from_msg(p) for p in m.pois), agents,
                          bool(m.done))
+
+
+def agent_view_to_msg(v: AgentView, spec: AgentSpec, stamp) -> AgentViewMsg:
+    msg = AgentViewMsg(run=v.run, step=v.step, agent=agent_state_to_msg(v.me, spec), poi_id=v.poi_id,
+                       has_target=v.target is not None, trust=v.trust, reward_complexity=v.reward_complexity)
+    if v.target is not None:
+        msg.target = poi_to_msg(v.target)
+    msg.header.stamp = stamp
+    msg.header.frame_id = MAP_FRAME
+    return msg
+
+
+def agent_view_from_msg(m: AgentViewMsg) -> AgentView:
+    return AgentView(int(m.run), int(m.step), agent_state_from_msg(m.agent), int(m.poi_id),
+                     poi_from_msg(m.target) if m.has_target else None, m.trust, int(m.reward_complexity))
 
 
 def specs_from_world_state(m: WorldStateMsg) -> tuple[AgentSpec, ...]:

@@ -24,9 +24,10 @@ HEARTBEAT = "/mhmr/heartbeat"               # readiness and liveness of every no
 # services
 SHOULD_ATTEMPT_TASK = "/trust_server/should_attempt_task"
 
-# relative names under an agent's namespace (/<agent_id>/pose, /<agent_id>/action)
+# relative names under an agent's namespace (/<agent_id>/pose, /<agent_id>/action, /<agent_id>/view)
 AGENT_POSE = "pose"
 AGENT_ACTION = "action"
+AGENT_VIEW = "view"                         # the allocator's per-step AgentView for that agent
 
 MAP_FRAME = "map"
 

@@ -169,3 +169,41 @@ class AttemptDecision:
     reason: str = ""
     better_agent: int = -1
     errors: tuple[str, ...] = field(default_factory=tuple)
+
+
+@dataclass(frozen=True)
+class AgentView:
+    """What one agent sees at the start of step ``step``: everything its
+    Q-learning reads, and nothing of the rest of the team.
+
+    The batch engine builds it from the snapshot; the allocator node builds it
+    the same way (``agent_view``) and sends it to the agent alone, so an agent
+    process never decodes the whole team's state and trust each step.
+    """
+
+    run: int
+    step: int
+    me: AgentState
+    poi_id: int                # assigned POI, -1 if none
+    target: Poi | None         # that POI when ``poi_id`` names one of the episode's POIs
+    trust: float               # own pooled trust for the target's task or, with no open target, overall
+    reward_complexity: int     # complexity of ``me.last_event_poi`` (the success reward scales with it), else 1
+
+
+def agent_view(snapshot: WorldSnapshot, agent: int, poi_id: int, trust_table) -> AgentView:
+    """Agent ``agent``'s view of step ``snapshot.step`` given its assignment
+    and the pooled trust table ``[agent, attribute, complexity - 1]`` (None =
+    no trust model: every trust reads 0.5)."""
+    me = snapshot.agents[agent]
+    pois = snapshot.pois
+    target = pois[poi_id] if 0 <= poi_id < len(pois) else None
+    if trust_table is None:
+        trust = 0.5
+    elif target is not None and not target.done:
+        trust = float(trust_table[agent, target.attribute, target.complexity - 1])
+    else:
+        row = trust_table[agent]
+        trust = float(row.sum()) / row.size  # own task-independent trust: the mean of own row
+    last = me.last_event_poi
+    reward_complexity = pois[last].complexity if 0 <= last < len(pois) else 1
+    return AgentView(snapshot.run, snapshot.step, me, poi_id, target, trust, reward_complexity)

@@ -63,11 +63,6 @@ class TeamNode(Node):
             raise ConfigError(f"{self.get_fully_qualified_name()}: parameter config_file is required")
         self.cfg = read_yaml(path, what="config_file")
         validate(self.cfg)
-        self.declare_parameter("agent_readers", 0, ParameterDescriptor(
-            description="agent-side subscribers of each per-step topic to wait for: 0 = one per agent "
-                        "(process layout); 1 when all agents share a process and its inputs"))
-        team_size = self.cfg["team"]["humans"] + self.cfg["team"]["robots"]
-        self.agent_readers = int(self.get_parameter("agent_readers").value) or team_size
         self.step_duration_s = float(self.cfg["world"]["step_duration_s"])
         self._heartbeat = self.create_publisher(Heartbeat, names.HEARTBEAT, LATCHED_QOS)
         # readiness polling must not wait on /clock, which only ticks once the episode runs

@@ -4,7 +4,9 @@ Per step k it publishes ``/world/state`` k, the outcomes of k-1 on
 ``/world/task_outcomes``, every ``/<agent>/pose`` and ``/clock``; then waits for
 one ``/<agent>/action`` per active agent. An agent silent past
 ``action_timeout_s`` WAITs this step; after ``lost_after`` missed steps in a row
-it is marked lost (its task is then released by the allocator).
+it is marked lost (its task is then released by the allocator). A lost agent
+that sends an action for the current step again (say, respawned from its
+checkpoint) rejoins from that step.
 
 It runs ``runs`` episodes in a row on the same processes: before each it
 latches an EpisodeControl RESET and waits for every node's READY heartbeat.
@@ -84,9 +86,10 @@ class WorldNode(TeamNode):
             self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
                                      self._on_action, STEP_QOS)
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
-        # every node subscribes to state and control; the trust server to outcomes
+        # the trust server and the allocator read state (agents get their views from the
+        # allocator); every node reads control; the trust server reads outcomes
         self.exit_publishers = [self.state_pub, self.outcomes_pub, self.metrics_pub, self.control_pub]
-        self.required = [(self.state_pub, self.agent_readers + 2), (self.control_pub, n + 2), (self.outcomes_pub, 1)]
+        self.required = [(self.state_pub, 2), (self.control_pub, n + 2), (self.outcomes_pub, 1)]
 
         self.ready: dict[str, int] = {}
         self.run = self.first_run
@@ -199,6 +202,10 @@ class WorldNode(TeamNode):
         if msg.agent_id != self.specs[msg.agent].name:
             self.get_logger().warning(f"action for agent {msg.agent} claims to be {msg.agent_id!r}; ignored")
             return
+        if world.lost[msg.agent]:
+            world.rejoin(msg.agent)
+            self.missed[msg.agent] = 0
+            self.get_logger().warning(f"{msg.agent_id} is back: rejoins at step {world.step}")
         try:
             self.actions[msg.agent] = convert.action_from_msg(msg)
         except ValueError:

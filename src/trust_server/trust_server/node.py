@@ -26,7 +26,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mhmr_common import auth, convert, names
-from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.ros_glue import HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import TrustServerCore
@@ -44,7 +44,8 @@ class TrustServerNode(TeamNode):
                         "orchestrator); empty = outcomes are not authenticated"))
         key_file = self.get_parameter("outcome_key_file").value
         self.verifier = auth.OutcomeVerifier(auth.read_key_file(key_file) if key_file else None)
-        self.state_pub = self.create_publisher(TrustState, names.TRUST_STATE, STEP_QOS)
+        # with history: a restarted allocator catches up on the trust it missed
+        self.state_pub = self.create_publisher(TrustState, names.TRUST_STATE, HISTORY_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, names.TRUST_MARKERS, 10)
         self.exit_publishers = [self.state_pub]
         self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
@@ -70,9 +71,9 @@ class TrustServerNode(TeamNode):
             self.new_run()
 
     def _announce(self) -> None:
-        # every agent and the allocator read /trust/state
+        # the allocator reads /trust/state (and hands each agent its own trust in its view)
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
-        missing += self.unmatched([(self.state_pub, self.agent_readers + 1)])
+        missing += self.unmatched([(self.state_pub, 1)])
         self.report_readiness(self.run, missing)
 
     def _on_state(self, msg: WorldState) -> None:

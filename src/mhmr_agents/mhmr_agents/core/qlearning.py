@@ -28,7 +28,8 @@ from typing import NamedTuple
 import numpy as np
 
 from mhmr_common import rng as rngs
-from mhmr_common.protocol import ActionKind, AgentAction, AgentSpec, AttemptDecision, Event, WorldSnapshot
+from mhmr_common.protocol import (ActionKind, AgentAction, AgentSpec, AgentView, AttemptDecision, Event, WorldSnapshot,
+                                  agent_view)
 
 N_ACTIONS = len(ActionKind)
 _ACTIONS: tuple[ActionKind, ...] = tuple(ActionKind)  # by value: cheaper than ActionKind(i) per step
@@ -72,60 +73,52 @@ class QAgent:
         self._draws = rngs.step_table(seed, run, rngs.agent_stream(spec.index), int(cfg["world"]["max_steps"]),
                                       3).tolist()
         self._pending: tuple[tuple[int, ...], int] | None = None  # (state, action) awaiting its reward
-        self._overall_of: tuple[np.ndarray | None, float] = (None, 0.5)  # (read-only trust table, own overall trust)
 
     # ------------------------------------------------------------------ state
     def state(self, snapshot: WorldSnapshot, poi_id: int, trust_table: np.ndarray | None) -> tuple[int, int, int, int]:
-        me = snapshot.agents[self.spec.index]
-        if poi_id < 0 or poi_id >= len(snapshot.pois) or snapshot.pois[poi_id].done:
-            overall = 0.5 if trust_table is None else self._overall_trust(trust_table)
-            return (len(self.distance_edges) + 1, self._bucket(self.trust_edges, overall), 3, len(self.skill_edges) + 1)
-        poi = snapshot.pois[poi_id]
-        distance = math.hypot(poi.x - me.x, poi.y - me.y)
-        trust = 0.5 if trust_table is None else float(trust_table[self.spec.index, poi.attribute, poi.complexity - 1])
-        match = me.skills[poi.attribute] - poi.difficulty
-        return (self._bucket(self.distance_edges, distance), self._bucket(self.trust_edges, trust),
-                poi.complexity - 1, self._bucket(self.skill_edges, match))
+        return self.state_of(agent_view(snapshot, self.spec.index, poi_id, trust_table))
 
-    def _overall_trust(self, trust_table: np.ndarray) -> float:
-        """Own task-independent pooled trust: the mean of own row of the table.
-        A read-only table (the trust server's, rebuilt only after an update)
-        cannot change, so its mean is remembered until the next table."""
-        if trust_table is self._overall_of[0]:
-            return self._overall_of[1]
-        row = trust_table[self.spec.index]
-        # float(row.mean()) is this very sum divided by the count; spelt out,
-        # it skips numpy's Python-level mean wrapper
-        overall = float(row.sum()) / row.size
-        if isinstance(trust_table, np.ndarray) and not trust_table.flags.writeable:
-            self._overall_of = (trust_table, overall)
-        return overall
+    def state_of(self, view: AgentView) -> tuple[int, int, int, int]:
+        target = view.target
+        if target is None or target.done:
+            return (len(self.distance_edges) + 1, self._bucket(self.trust_edges, view.trust), 3,
+                    len(self.skill_edges) + 1)
+        me = view.me
+        distance = math.hypot(target.x - me.x, target.y - me.y)
+        match = me.skills[target.attribute] - target.difficulty
+        return (self._bucket(self.distance_edges, distance), self._bucket(self.trust_edges, view.trust),
+                target.complexity - 1, self._bucket(self.skill_edges, match))
 
     @staticmethod
     def _bucket(edges, value: float) -> int:
         """Index of the first upper edge >= value (numpy's searchsorted side="left")."""
         return bisect_left(edges, value)
 
-    def reward(self, event: Event, snapshot: WorldSnapshot, poi_id: int) -> float | None:
-        """The reward of the event the world reported; None = nothing to learn from."""
+    def reward(self, event: Event, complexity: int) -> float | None:
+        """The reward of the event the world reported (``complexity``: of the
+        POI it happened at); None = nothing to learn from."""
         if event == Event.SUCCEEDED:
-            complexity = snapshot.pois[poi_id].complexity if 0 <= poi_id < len(snapshot.pois) else 1
             return self.rewards["success_per_complexity"] * complexity
         return self._event_rewards.get(event)
 
     # ------------------------------------------------------------------ acting
     def decide(self, snapshot: WorldSnapshot, poi_id: int, trust_table: np.ndarray | None) -> Decision:
-        me = snapshot.agents[self.spec.index]
-        k = snapshot.step
+        """Decide from the whole world (the batch engine, tests)."""
+        return self.decide_view(agent_view(snapshot, self.spec.index, poi_id, trust_table))
+
+    def decide_view(self, view: AgentView) -> Decision:
+        """Decide from this agent's own view of the step (the ROS agent node)."""
+        me = view.me
+        k = view.step
         if me.lost:
             self._pending = None
-            return Decision(k, ActionKind.WAIT, poi_id, False, busy=True)
+            return Decision(k, ActionKind.WAIT, view.poi_id, False, busy=True)
         if me.busy_steps_left > 0:
             # mid-performance: the world ignores our action; the PERFORM's reward comes when it ends
             return Decision(k, ActionKind.WAIT, me.performing_poi, False, busy=True)
-        s = self.state(snapshot, poi_id, trust_table)
+        s = self.state_of(view)
         if self._pending is not None:
-            r = self.reward(me.last_event, snapshot, me.last_event_poi)
+            r = self.reward(me.last_event, view.reward_complexity)
             if r is not None:
                 ps, pa = self._pending
                 previous = ps + (pa,)
@@ -134,12 +127,11 @@ class QAgent:
             self._pending = None
         action = self._epsilon_greedy(s, k)
         self._pending = (s, int(action))
-        needs_check = False
-        if action == ActionKind.PERFORM and 0 <= poi_id < len(snapshot.pois):
-            poi = snapshot.pois[poi_id]
-            needs_check = (not poi.done and poi.performer < 0
-                           and math.hypot(poi.x - me.x, poi.y - me.y) <= self.task_radius)
-        return Decision(k, action, poi_id, needs_check)
+        target = view.target
+        needs_check = (action == ActionKind.PERFORM and target is not None and not target.done
+                       and target.performer < 0
+                       and math.hypot(target.x - me.x, target.y - me.y) <= self.task_radius)
+        return Decision(k, action, view.poi_id, needs_check)
 
     def _epsilon_greedy(self, s: tuple[int, ...], step: int) -> ActionKind:
         explore, pick, tie = self._draws[step]
@@ -159,6 +151,11 @@ class QAgent:
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict:
         return {"q": self.q.tolist(), "pending": None if self._pending is None else [list(self._pending[0]), self._pending[1]]}
+
+    @staticmethod
+    def q_from_state_dict(state: dict) -> np.ndarray:
+        """The Q-table of a saved state (to carry it into the next episode)."""
+        return np.asarray(state["q"], dtype=float)
 
     def load_state_dict(self, state: dict) -> None:
         q = np.asarray(state["q"], dtype=float)

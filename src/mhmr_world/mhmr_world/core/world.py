@@ -168,6 +168,12 @@ class World:
         self.last_event[agent] = Event.LOST
         self.last_event_poi[agent] = -1
 
+    def rejoin(self, agent: int) -> None:
+        """A lost agent is back (e.g. restarted from its checkpoint): it acts
+        again from this step on, from where it was left. Its old task is gone:
+        the allocator released it when the agent was lost."""
+        self.lost[agent] = False
+
     # ------------------------------------------------------------------ stepping
     def apply(self, actions: Sequence[AgentAction]) -> tuple[TaskOutcome, ...]:
         """Apply one step of actions (missing agents WAIT) and advance the clock."""
