@@ -52,7 +52,7 @@ class AllocatorNode(TeamNode):
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)
         self.core = Allocator(self.cfg, self.specs)
         self.run: int | None = None
-        self.wall_timer(0.05, self._announce)
+        self.readiness_timer(self._announce)
 
     def _on_control(self, msg: EpisodeControl) -> None:
         if msg.command == EpisodeControl.COMMAND_STOP:
@@ -111,7 +111,8 @@ class AllocatorNode(TeamNode):
 
     def _publish(self, k: int, assignments, views) -> None:
         stamp = sim_stamp(k, self.step_duration_s)
-        self.pub.publish(convert.assignments_to_msg(assignments, self.specs, self.run, k, stamp))
+        if self.pub.get_subscription_count():  # the team reads views; this is for whoever watches
+            self.pub.publish(convert.assignments_to_msg(assignments, self.specs, self.run, k, stamp))
         for view in views:
             self.view_pubs[view.me.index].publish(convert.agent_view_to_msg(view, self.specs[view.me.index], stamp))
 

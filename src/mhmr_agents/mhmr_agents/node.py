@@ -20,7 +20,6 @@ team in one process on one EventsExecutor (``--ros-args -p agents:=a,b,c``).
 from __future__ import annotations
 
 import sys
-import time
 
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import AgentView as AgentViewMsg
@@ -65,9 +64,10 @@ class AgentNode(TeamNode):
         self.core: QAgent | None = None
         self.acted = -1                                  # last step we decided on
         self.sent: AgentAction | None = None             # the action we sent for step ``acted``
-        self.asking: tuple[Decision, ShouldAttemptTask.Request, float] | None = None  # awaiting a reply
-        self.wall_timer(0.05, self._announce)
-        self.wall_timer(RETRY_S / 4, self._retry)
+        self.asking: tuple[Decision, ShouldAttemptTask.Request] | None = None  # awaiting a reply
+        self.readiness_timer(self._announce)
+        self._retry_timer = self.wall_timer(RETRY_S, self._retry)  # runs only while a request is out
+        self._retry_timer.cancel()
 
     # ------------------------------------------------------------------ episode lifecycle
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -85,6 +85,7 @@ class AgentNode(TeamNode):
             self.run, self.seed = run, seed
             self.core = QAgent(self.cfg, self.spec, seed, run, q)
             self.acted, self.sent, self.asking = -1, None, None
+            self._retry_timer.cancel()
             self.new_run()
             if saved is not None:
                 step, state = saved
@@ -117,7 +118,8 @@ class AgentNode(TeamNode):
             self._send(decision, None)
             return
         request = ShouldAttemptTask.Request(agent_id=self.spec.name, poi_id=decision.poi_id, step=decision.step)
-        self.asking = (decision, request, time.monotonic())
+        self.asking = (decision, request)
+        self._retry_timer.reset()
         self._ask(decision, request)
 
     def _ask(self, decision: Decision, request) -> None:
@@ -127,10 +129,9 @@ class AgentNode(TeamNode):
     def _retry(self) -> None:
         """A request sent to a trust server that died is lost: send it again to
         the one that replaces it (the first reply to come back is used)."""
-        if self.asking is None or time.monotonic() - self.asking[2] < RETRY_S or not self.client.service_is_ready():
+        if self.asking is None or not self.client.service_is_ready():
             return
-        decision, request, _ = self.asking
-        self.asking = (decision, request, time.monotonic())
+        decision, request = self.asking
         self.get_logger().warning(f"step {decision.step}: no reply from {names.SHOULD_ATTEMPT_TASK}; asking again")
         self._ask(decision, request)
 
@@ -147,6 +148,7 @@ class AgentNode(TeamNode):
 
     def _send(self, decision: Decision, reply: AttemptDecision | None) -> None:
         self.asking = None
+        self._retry_timer.cancel()
         action = self.core.finish(decision, reply)
         if self.checkpoint is not None:  # before it goes out: a restart re-sends, never decides twice
             self.checkpoint.save(self.run, decision.step, {"core": self.core.state_dict(), "action": action})

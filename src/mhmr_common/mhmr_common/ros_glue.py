@@ -103,18 +103,33 @@ class TeamNode(Node):
 
     READY_RESEND_S = 0.5
 
+    def readiness_timer(self, announce: Callable[[], None], period_s: float = 0.05) -> None:
+        """Poll ``announce`` (which calls report_readiness) until the run starts.
+        The timer stops once the run's first state arrived and starts again on
+        the next RESET: 20 processes waking 20 times a second each for nothing
+        cost the lockstep CPU it needs."""
+        self._readiness_timer = self.wall_timer(period_s, announce)
+
     def new_run(self) -> None:
         """A RESET arrived: readiness starts over for the new run."""
         self.run_started = False
         self._last_ready = None
         self._waiting_since = None
         self._said_why = False
+        timer = getattr(self, "_readiness_timer", None)
+        if timer is not None and timer.is_canceled():
+            timer.reset()
 
     def report_readiness(self, run: int | None, missing: list[str]) -> None:
-        """Call from a wall timer. READY goes out again every READY_RESEND_S
-        until the run's first state arrives: one latched sample is not always
-        delivered to a reader that matches late, a repeated one is."""
-        if getattr(self, "run_started", False) or run is None and not missing:
+        """Call from the readiness timer. READY goes out again every
+        READY_RESEND_S until the run's first state arrives: one latched sample
+        is not always delivered to a reader that matches late, a repeated one is."""
+        if getattr(self, "run_started", False):
+            timer = getattr(self, "_readiness_timer", None)
+            if timer is not None:
+                timer.cancel()
+            return
+        if run is None and not missing:
             return
         if missing:
             self.not_ready_because(missing)

@@ -100,7 +100,9 @@ class WorldNode(TeamNode):
         self.next_step_at = 0.0
         self.waiting_since = time.monotonic()
         self._start_run(self.run)
-        self.wall_timer(0.005, self._tick)
+        # the tick only finds timed-out agents and paces --rate; without a rate
+        # cap a coarse one spares the lockstep a wake-up every 5 ms
+        self.wall_timer(0.005 if self.rate_hz > 0 else 0.02, self._tick)
 
     # ------------------------------------------------------------------ episode lifecycle
     def _start_run(self, run: int) -> None:

@@ -54,7 +54,7 @@ class TrustServerNode(TeamNode):
         self.create_service(ShouldAttemptTask, names.SHOULD_ATTEMPT_TASK, self._on_should_attempt)
         self.core: TrustServerCore | None = None
         self.run: int | None = None
-        self.wall_timer(0.05, self._announce)
+        self.readiness_timer(self._announce)
 
     def _on_control(self, msg: EpisodeControl) -> None:
         if msg.command == EpisodeControl.COMMAND_STOP:
