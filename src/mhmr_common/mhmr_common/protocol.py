@@ -13,8 +13,9 @@ One step k (SPEC section 8):
    from snapshot k) and publishes the trust table "as of k-1";
 3. the allocator reads snapshot k and that trust table and publishes
    ``Assignment`` records for step k;
-4. each agent reads snapshot k, its assignment and the trust table, chooses an
-   action and, before a PERFORM, asks ``should_attempt_task``;
+4. each agent reads its ``AgentView`` of step k (its own slice of snapshot k,
+   its assignment and the trust table; ``agent_view``), chooses an action and,
+   before a PERFORM, asks ``should_attempt_task``;
 5. the world applies all ``AgentAction`` records of step k and moves to k+1.
 
 Units are SI (metres, seconds); positions are in the ``map`` frame.

@@ -644,6 +644,21 @@ def test_mark_lost_abandons_the_performance():
     assert w.snapshot().agents[0].last_event == Event.LOST
 
 
+def test_a_rejoined_agent_acts_again_from_where_it_was_left():
+    w = _perform_world(complexity=3, skill=0.9, humans=2)
+    set_poi(w, 0, x=40.0, y=10.0)
+    w.mark_lost(0)
+    act(w, (0, MOVE, 0), (1, WAIT, -1))
+    assert w.snapshot().agents[0].lost
+    w.rejoin(0)
+    s = w.snapshot().agents[0]
+    assert not s.lost and (s.x, s.y) == (10.0, 10.0)
+    assert s.last_event == Event.LOST  # until its first step back
+    act(w, (0, MOVE, 0), (1, WAIT, -1))
+    s = w.snapshot().agents[0]
+    assert s.last_event == Event.MOVED and s.x > 10.0
+
+
 def test_after_mark_lost_another_agent_may_perform_the_poi():
     w = _perform_world(complexity=2, skill=0.9, humans=2)
     put(w, 1, 12.0, 10.0)
