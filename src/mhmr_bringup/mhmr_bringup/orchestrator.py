@@ -133,16 +133,13 @@ class Team:
         extra_ready = ",".join(node for _, _, node in self.extra_children if node)
         if extra_ready:
             world["extra_ready_nodes"] = extra_ready
-        # the single layout shares one set of input subscriptions among all agents
-        readers = {"agent_readers": 1} if self.layout == "single" else {}
-        world.update(readers)
         state = {"checkpoint_dir": str(self.state_dir)}  # where a restarted node resumes from
         children = [
             Child("world", self._python("mhmr_world.node", self._ros_args(world, str(ros_dir / "world.yaml"), log_level="info")),
                   logs / "world.log"),
-            Child("trust_server", self._python("trust_server.node", self._ros_args({**key, **readers, **state})),
+            Child("trust_server", self._python("trust_server.node", self._ros_args({**key, **state})),
                   logs / "trust_server.log", restartable=True),
-            Child("allocator", self._python("allocator.node", self._ros_args({**readers, **state})),
+            Child("allocator", self._python("allocator.node", self._ros_args(state)),
                   logs / "allocator.log", restartable=True),
         ]
         specs = build_team(self.cfg)

@@ -94,6 +94,9 @@ class TrustServerNode(TeamNode):
         #: a restored TrustState (serialized) to publish again once every reader has matched
         self.republish: bytes | None = None
         self.readers_matched = False
+        #: who reads /trust/state: the allocator (it hands each agent its own trust in its view)
+        self.readers = [(self.state_pub, 1)]
+        # not a readiness_timer: after a restart it also sends the restored step once readers match
         self.wall_timer(0.05, self._announce)
 
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -144,9 +147,8 @@ class TrustServerNode(TeamNode):
                 "trust_state": serialize_message(trust_state)}
 
     def _announce(self) -> None:
-        # every agent and the allocator read /trust/state
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
-        missing += self.unmatched([(self.state_pub, self.agent_readers + 1)])
+        missing += self.unmatched(self.readers)
         self.report_readiness(self.run, missing)
         if self.run is not None and self._may_publish():
             if self.republish is not None:
@@ -162,7 +164,7 @@ class TrustServerNode(TeamNode):
         the team. (The world steps only once all are ready, so a first start
         never waits here.)"""
         if not self.readers_matched:
-            self.readers_matched = self.matched([(self.state_pub, self.agent_readers + 1)])
+            self.readers_matched = self.matched(self.readers)
         return self.readers_matched
 
     def _on_state(self, msg: WorldState) -> None:
