@@ -29,8 +29,6 @@ TEAM, MODEL = "2h2r", "ect"
 EPISODE_TIMEOUT_S = 240.0
 #: the kill comes once the trust server has published this step (well under way, far from the end)
 KILL_AFTER_STEP = 40
-#: steps after the kill without any should_attempt_task call (see quiet_step)
-QUIET_STEPS = 15
 # A node restart takes seconds (Python start-up, DDS discovery). While a node is
 # down, the agents cannot act, and the world would turn an agent that is silent
 # for action_timeout_s (10 s by default) into a WAIT, changing the episode; 60 s
@@ -46,14 +44,14 @@ def assert_identical(ros: dict, batch: dict) -> None:
     assert not differing, f"ROS vs batch differ: {differing}"
 
 
-def quiet_step(cfg: dict, seed: int, after: int, quiet: int) -> int:
-    """The first step >= ``after`` from which no agent calls should_attempt_task
-    for ``quiet`` steps (from the batch episode, which makes the same calls).
+def asking_step(cfg: dict, seed: int, after: int) -> int:
+    """The first step >= ``after`` at which an agent calls should_attempt_task
+    (from the batch episode, which makes the same calls).
 
-    rclpy does not resend a service request: one in flight when the trust
-    server dies is never answered, and its agent would wait out the world's
-    action timeout. Killing the server in a quiet stretch keeps that out of a
-    test of the server's own restart.
+    Killing the trust server once it has published that step's trust very
+    likely catches a request in flight: rclpy never resends one, so the agent
+    must (it asks again after mhmr_agents.node.RETRY_S) or it would wait out
+    the world's action timeout and the metrics would differ.
     """
     episode = Episode(cfg, seed, 0)
     asked: set[int] = set()
@@ -66,11 +64,9 @@ def quiet_step(cfg: dict, seed: int, after: int, quiet: int) -> int:
     episode.trust.should_attempt = counting
     while not episode.world.done:
         episode.step()
-    last = episode.world.step
-    for k in range(after, last - quiet):
-        if not asked & set(range(k, k + quiet + 1)):
-            return k
-    raise AssertionError(f"no {quiet} steps without should_attempt_task after step {after} in {last} steps")
+    later = sorted(k for k in asked if k >= after)
+    assert later, f"no should_attempt_task call after step {after} in {episode.world.step} steps"
+    return later[0]
 
 
 def trust_checkpoint_step(team: Team, run: int = 0) -> int:
@@ -129,7 +125,7 @@ TARGETS = ["trust_server", "allocator", "uav_1"]
 def test_killed_node_is_restarted_and_the_episode_is_unchanged(target, tmp_path, capfd):
     cfg = load_config(TEAM, MODEL)
     expected = run_episode(cfg, SEED, 0).row()
-    kill_at = quiet_step(cfg, SEED, KILL_AFTER_STEP, QUIET_STEPS)
+    kill_at = asking_step(cfg, SEED, KILL_AFTER_STEP)
     with Team(cfg, SEED, 0, 1, "process", run_dir=tmp_path / "run", world_params=WORLD_PARAMS) as team:
         wait_until(lambda: trust_checkpoint_step(team) >= kill_at, EPISODE_TIMEOUT_S,
                    f"trust server checkpoint of step {kill_at}", team)
@@ -158,7 +154,7 @@ def test_killed_node_is_restarted_and_the_episode_is_unchanged(target, tmp_path,
     try:
         assert_identical(rows[0], expected)
     except AssertionError as exc:
-        raise AssertionError(f"{exc} ({target} killed at trust step {killed_at}, quiet window from {kill_at})") from None
+        raise AssertionError(f"{exc} ({target} killed at trust step {killed_at}, aiming at step {kill_at})") from None
 
 
 class CrashingAllocator(Team):

@@ -65,6 +65,7 @@ class AgentNode(TeamNode):
         self.acted = -1                                  # last step we decided on
         self.sent: AgentAction | None = None             # the action we sent for step ``acted``
         self.asking: tuple[Decision, ShouldAttemptTask.Request] | None = None  # awaiting a reply
+        self.early: AgentViewMsg | None = None  # a restarted agent's view may come before the RESET does
         self.readiness_timer(self._announce)
         self._retry_timer = self.wall_timer(RETRY_S, self._retry)  # runs only while a request is out
         self._retry_timer.cancel()
@@ -93,6 +94,9 @@ class AgentNode(TeamNode):
                 self.acted, self.sent = step, state["action"]
                 self.run_started = True  # mid-episode: the world is already stepping
                 self.get_logger().warning(f"run {run}: resumed from the checkpoint of step {step}")
+            early, self.early = self.early, None
+            if early is not None and early.run == run:
+                self._on_view(early)
 
     def _announce(self) -> None:
         """READY once our action reaches the world and the trust server answers."""
@@ -104,7 +108,10 @@ class AgentNode(TeamNode):
 
     # ------------------------------------------------------------------ step k
     def _on_view(self, msg: AgentViewMsg) -> None:
-        if msg.run != self.run or self.core is None or msg.step < self.acted:
+        if self.run is None:
+            self.early = msg
+            return
+        if msg.run != self.run or msg.step < self.acted:
             return
         if msg.step == self.acted:
             # a view we already acted on (the allocator or this agent restarted): say it again
