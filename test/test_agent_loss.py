@@ -51,10 +51,11 @@ def test_a_killed_agent_is_marked_lost_released_and_rejoins_from_its_checkpoint(
     run_dir = tmp_path / "run"
     allocator_state = run_dir / "state" / "allocator.sqlite"
     victim_state = run_dir / "state" / f"{VICTIM}.agent.sqlite"
-    # 3 missed steps of 0.3 s: lost well before a respawned Python process is back (~2 s)
+    # 3 missed steps of 0.3 s: lost well before a respawned Python process is back (~2 s);
+    # 20 steps/s leave the episode (~340 steps) long enough for it to come back
     world = {"action_timeout_s": 0.3, "lost_after": 3}
     index = next(spec.index for spec in build_team(cfg) if spec.name == VICTIM)
-    with Team(cfg, 11, 0, 1, "process", run_dir=run_dir, world_params=world) as team:
+    with Team(cfg, 11, 0, 1, "process", rate_hz=20.0, run_dir=run_dir, world_params=world) as team:
 
         def victim_has_a_task():
             saved = _latest(allocator_state)

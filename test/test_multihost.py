@@ -180,12 +180,27 @@ def hosts():
             h.run("-n", netns, "link", "set", dev, "up")
         # No multicast route: Fast DDS sends discovery multicast out of each interface
         # itself (IP_MULTICAST_IF), measured to reach the other namespace without one.
+        # A participant takes its interface list when it starts: one started before the
+        # veth has carrier never sends discovery over it, and the hosts never meet.
+        _wait_until_up(h)
         yield h
     finally:
         for netns in made:
             h.run("netns", "del", netns, check=False)
         listed = {line.split()[0] for line in h.run("netns", "list", check=False).stdout.splitlines() if line.strip()}
         assert not listed & set(made), f"namespaces left behind: {sorted(listed & set(made))}"
+
+
+def _wait_until_up(h: "Hosts", deadline_s: float = 30.0) -> None:
+    end = time.monotonic() + deadline_s
+    while True:
+        states = [json.loads(h.run("-n", netns, "-j", "link", "show", "dev", dev).stdout)[0].get("operstate")
+                  for netns, dev in ((h.a, h.veth_a), (h.b, h.veth_b))]
+        if states == ["UP", "UP"]:
+            return
+        if time.monotonic() > end:
+            raise AssertionError(f"veth pair not up after {deadline_s:.0f} s (operstate {states})")
+        time.sleep(0.05)
 
 
 def _netns_of(pid: int) -> int:

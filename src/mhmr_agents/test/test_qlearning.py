@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 from collections import Counter
 
 import numpy as np
@@ -331,15 +332,22 @@ def test_state_dict_round_trip():
     a, s = _forced(PERFORM, poi(0.0, 1.0))
     a.decide(s, 0, None)
     a.decide(snap(1, me(last_event=Event.INVALID_PERFORM, last_event_poi=0), [poi(0.0, 1.0)]), 0, None)
-    sd = json.loads(json.dumps(a.state_dict()))  # JSON-serialisable
+    raw = a.state_dict()
+    sd = pickle.loads(pickle.dumps(raw))  # what an agent node's checkpoint does
+    a_before = a.q.copy()
     b = make_agent(epsilon=0.0)
     b.load_state_dict(sd)
     assert (b.q == a.q).all()
-    assert b.state_dict() == a.state_dict()
+    assert b.state_dict()["pending"] == a.state_dict()["pending"]
+    # JSON works too, through lists
+    c = make_agent(epsilon=0.0)
+    c.load_state_dict(json.loads(json.dumps({**a.state_dict(), "q": a.q.tolist()})))
+    assert (c.q == a.q).all()
     nxt = snap(2, me(last_event=Event.WAITED, last_event_poi=0), [poi(0.0, 1.0)])
     da, db = a.decide(nxt, 0, None), b.decide(nxt, 0, None)
     assert da == db
     assert (b.q == a.q).all()
+    assert (a.q != a_before).any() and (raw["q"] == a_before).all()  # a state dict is a copy
 
 
 def test_shape_mismatches_are_rejected():

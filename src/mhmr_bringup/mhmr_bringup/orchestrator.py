@@ -106,6 +106,8 @@ class Team:
         # checkpoints of an earlier team in this directory belong to another key and maybe another seed
         self.state_dir = self.run_dir / "state"
         shutil.rmtree(self.state_dir, ignore_errors=True)
+        # nodes unpickle what they find here: only this user may write it
+        self.state_dir.mkdir(mode=0o700)
         self.env = child_environment(self.domain, discovery=self.discovery)
         self.env.setdefault("PYTHONUNBUFFERED", "1")
 

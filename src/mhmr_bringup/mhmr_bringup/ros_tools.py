@@ -111,11 +111,15 @@ def _topic_type(session: Session, topic: str, patience_s: float = 10.0) -> str:
 
 def _qos_for(session: Session, topic: str):
     """Reliable + transient_local when every publisher offers it, so latched
-    topics (/world/pois, /world/episode) replay; best effort never misses."""
+    topics (/world/pois, /world/episode) replay; best effort never misses.
+    The per-step topics kept for restarted nodes (names.HISTORY_TOPICS) are
+    watched live: their history would come first, as a burst of old steps."""
+    from mhmr_common.names import HISTORY_TOPICS
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     infos = session.node.get_publishers_info_by_topic(topic)
     reliable = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
-    latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    latched = (topic not in HISTORY_TOPICS and bool(infos)
+               and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos))
     return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 

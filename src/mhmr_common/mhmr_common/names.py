@@ -20,6 +20,10 @@ ASSIGNMENTS = "/allocator/assignments"
 TRUST_STATE = "/trust/state"
 TRUST_MARKERS = "/trust/markers"
 HEARTBEAT = "/mhmr/heartbeat"               # readiness and liveness of every node
+#: per-step topics whose writers keep their last 100 samples (transient_local) so a
+#: restarted team node can catch up; a tool watching live subscribes to them volatile,
+#: or it would first get a burst of old steps
+HISTORY_TOPICS = (WORLD_STATE, TASK_OUTCOMES, TRUST_STATE)
 
 # services
 SHOULD_ATTEMPT_TASK = "/trust_server/should_attempt_task"

@@ -150,7 +150,9 @@ class QAgent:
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict:
-        return {"q": self.q.tolist(), "pending": None if self._pending is None else [list(self._pending[0]), self._pending[1]]}
+        """A copy of what the agent has learnt (the Q-table as an array: an agent
+        node pickles this every step, and a list of 1680 floats costs 20x more)."""
+        return {"q": self.q.copy(), "pending": None if self._pending is None else [list(self._pending[0]), self._pending[1]]}
 
     @staticmethod
     def q_from_state_dict(state: dict) -> np.ndarray:
@@ -158,7 +160,7 @@ class QAgent:
         return np.asarray(state["q"], dtype=float)
 
     def load_state_dict(self, state: dict) -> None:
-        q = np.asarray(state["q"], dtype=float)
+        q = np.array(state["q"], dtype=float)  # a copy: the saved state stays as it was
         if q.shape != self.q.shape:
             raise ValueError(f"checkpoint Q-table shape {q.shape} does not match {self.q.shape}")
         self.q = q
