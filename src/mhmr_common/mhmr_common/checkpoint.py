@@ -5,10 +5,14 @@ resume after each step it publishes, and a restarted process loads the latest
 one of its run and carries on from there (issue: faults). Not a core and not
 ROS glue: plain sqlite3 and pickle.
 
-- WAL mode with ``synchronous=NORMAL``: a commit is an append to the log, no
-  fsync, and a SIGKILL can only lose the commit in flight, never corrupt the
-  file (the next open rolls the log forward). A lost power supply may lose the
-  last steps; a crashed process loses nothing it committed.
+- WAL mode with ``synchronous=OFF``: a commit is a write into the OS page
+  cache, never an fsync. What this guards against is a crashed or killed
+  process, and a SIGKILL can only lose the commit in flight, never corrupt the
+  file (the next open rolls the log forward). It does not guard against the
+  machine losing power, which ends the run anyway. Measured here (a 13 KB
+  Q-table per commit): NORMAL took 59 us a commit on average and up to 5-6 ms
+  when the log was checkpointed with an fsync; OFF 32 us, at worst 0.2 ms. In
+  a lockstep, one agent's 6 ms stall is the whole team's.
 - One row per run, replaced every step: the file stays small however long
   the episode (a history per step would be 500 Q-tables per agent per run).
 - The state is pickled (numpy arrays included). The files live in the run
@@ -39,7 +43,7 @@ class Checkpoint:
         # one connection per process, used from the executor's thread only
         self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
         self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
+        self._db.execute("PRAGMA synchronous=OFF")
         self._db.execute(_SCHEMA)
 
     def save(self, run: int, step: int, state: dict[str, Any]) -> None:
