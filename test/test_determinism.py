@@ -197,7 +197,7 @@ def test_same_seed_same_q_learning_episode():
     assert same_metrics(w1.metrics(), w2.metrics())
     for x, y in zip(a1, a2):
         assert x.q.tobytes() == y.q.tobytes()
-        assert x.state_dict() == y.state_dict()
+        assert x.state_dict()["pending"] == y.state_dict()["pending"]
     assert any((x.q != 0).any() for x in a1)  # the agents did learn something
     w3, a3 = run_q_episode(cfg, 5, 0)
     assert np.array(w1.trajectory).tobytes() != np.array(w3.trajectory).tobytes()

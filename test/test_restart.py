@@ -9,7 +9,6 @@ a restart may cost time, never a different result. Restarts are bounded
 """
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys
@@ -23,6 +22,7 @@ from mhmr_bringup.orchestrator import Team, TeamError
 from mhmr_common import names
 from mhmr_common.checkpoint import Checkpoint
 from mhmr_common.config import load_config
+from test_ros_parity import assert_identical
 
 SEED = 11
 TEAM, MODEL = "2h2r", "ect"
@@ -34,14 +34,6 @@ KILL_AFTER_STEP = 40
 # for action_timeout_s (10 s by default) into a WAIT, changing the episode; 60 s
 # is far longer than any restart, so the world simply waits for the team.
 WORLD_PARAMS = {"action_timeout_s": 60.0}
-
-
-def assert_identical(ros: dict, batch: dict) -> None:
-    assert set(ros) == set(batch)
-    differing = {k: (ros[k], batch[k]) for k in batch
-                 if not (ros[k] == batch[k] or (isinstance(ros[k], float) and math.isnan(ros[k])
-                                                and math.isnan(batch[k])))}
-    assert not differing, f"ROS vs batch differ: {differing}"
 
 
 def asking_step(cfg: dict, seed: int, after: int) -> int:

@@ -17,6 +17,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -120,6 +121,10 @@ def test_procmem_reads_live_processes_and_none_for_exited_ones(tmp_path):
         mem = read_memory(proc.pid)
         assert mem is not None and mem.rss_kb > 0
         assert mem.pss_kb is None or 0 < mem.uss_kb <= mem.pss_kb <= mem.rss_kb
+        # /proc/<pid>/cmdline can lag the start of a process on a busy machine: poll it
+        deadline = time.monotonic() + 10.0
+        while pids_with_argument("procmem-probe") != [proc.pid] and time.monotonic() < deadline:
+            time.sleep(0.05)
         assert pids_with_argument("procmem-probe") == [proc.pid]
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()

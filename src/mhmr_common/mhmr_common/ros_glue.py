@@ -31,10 +31,11 @@ from .config import ConfigError, read_yaml, validate
 #: per-step traffic: reliable, deep enough that a slow reader never drops a step
 STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-#: per-step traffic a restarted node must catch up on (world state and task
-#: outcomes): STEP_QOS whose writer keeps its last samples for late readers.
-#: Readers that want the history subscribe with this profile too; a volatile
-#: reader (echo, the recorder) matches it and gets only new samples.
+#: per-step traffic a restarted node must catch up on (names.HISTORY_TOPICS:
+#: world state, task outcomes, trust state): STEP_QOS whose writer keeps its
+#: last samples for late readers. Readers that want the history subscribe with
+#: this profile too; a volatile reader (echo, the recorder) matches it and gets
+#: only new samples.
 HISTORY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: state a late joiner must still get (POIs, episode control, heartbeats)
