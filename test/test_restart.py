@@ -23,6 +23,7 @@ from mhmr_common import names
 from mhmr_common.checkpoint import Checkpoint
 from mhmr_common.config import load_config
 from test_ros_parity import assert_identical
+from test_shutdown import shm_segments_mapped_by
 
 SEED = 11
 TEAM, MODEL = "2h2r", "ect"
@@ -122,6 +123,7 @@ def test_killed_node_is_restarted_and_the_episode_is_unchanged(target, tmp_path,
         wait_until(lambda: trust_checkpoint_step(team) >= kill_at, EPISODE_TIMEOUT_S,
                    f"trust server checkpoint of step {kill_at}", team)
         victim = team.child(target).popen
+        segments = shm_segments_mapped_by([victim.pid])
         os.killpg(victim.pid, signal.SIGKILL)
         killed = time.monotonic()
         killed_at = trust_checkpoint_step(team)
@@ -133,6 +135,9 @@ def test_killed_node_is_restarted_and_the_episode_is_unchanged(target, tmp_path,
         log = team.child(target).log_path.read_text(errors="replace")
         assert team.child(target).popen is not victim
     assert team.respawns == {target: 1}
+    # SIGKILL leaves the victim's shared memory behind; the orchestrator cleans it up
+    left = sorted(name for name in segments if os.path.exists(f"/dev/shm/{name}"))
+    assert segments and not left, f"{len(left)} of {len(segments)} shared-memory segments left: {left}"
     assert "--- respawned after signal SIGKILL (1 of 5)" in log
     if target == "trust_server":
         assert "resumed from the checkpoint of step" in log, log

@@ -5,8 +5,8 @@ allocator's ``AgentView`` of step k: its state, its assigned POI, its pooled
 trust) and publishes ``action``. Before a PERFORM within reach it calls
 ``/trust_server/should_attempt_task`` asynchronously and sends its action
 from the reply's callback: no callback ever blocks. A request with no reply
-after ``RETRY_S`` (the trust server died and is being restarted) is sent
-again once the service is back.
+after ``RETRY_S`` (the trust server died and is being restarted), or with
+the reply "not_ready" (one just restarted, still restoring), is sent again.
 
 With ``checkpoint_dir`` set, the Q-table, the pending transition and the
 action of step k are saved before the action goes out. A restarted agent
@@ -29,7 +29,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
 from mhmr_common.checkpoint import open_checkpoint
-from mhmr_common.protocol import AgentAction, AttemptDecision
+from mhmr_common.protocol import NOT_READY, AgentAction, AttemptDecision
 from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
@@ -69,6 +69,11 @@ class AgentNode(TeamNode):
         self.readiness_timer(self._announce)
         self._retry_timer = self.wall_timer(RETRY_S, self._retry)  # runs only while a request is out
         self._retry_timer.cancel()
+        # a restarted agent may have its action before its writer has matched the world's
+        # reader, and a volatile sample written then reaches no one: it waits here
+        self.unsent: AgentAction | None = None
+        self._flush_timer = self.wall_timer(0.02, self._flush)
+        self._flush_timer.cancel()
 
     # ------------------------------------------------------------------ episode lifecycle
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -85,7 +90,7 @@ class AgentNode(TeamNode):
                     q = QAgent.q_from_state_dict(before[1]["core"])  # restarted between two runs
             self.run, self.seed = run, seed
             self.core = QAgent(self.cfg, self.spec, seed, run, q)
-            self.acted, self.sent, self.asking = -1, None, None
+            self.acted, self.sent, self.asking, self.unsent = -1, None, None, None
             self._retry_timer.cancel()
             self.new_run()
             if saved is not None:
@@ -148,6 +153,8 @@ class AgentNode(TeamNode):
         reply = None
         try:
             r = future.result()
+            if r.reason == NOT_READY:
+                return  # a trust server still restoring its state: the retry timer asks again
             reply = AttemptDecision(bool(r.attempt), r.trust, r.threshold, r.reason)
         except Exception as exc:  # a failing trust server must not kill the agent: act on the Q choice
             self.get_logger().warning(f"should_attempt_task failed ({exc}); acting without it")
@@ -163,8 +170,20 @@ class AgentNode(TeamNode):
         self._publish(action)
 
     def _publish(self, action: AgentAction) -> None:
+        if self.action_pub.get_subscription_count() < 1:
+            self.unsent = action
+            self._flush_timer.reset()
+            return
         self.action_pub.publish(convert.action_to_msg(action, self.run, self.spec.name,
                                                       sim_stamp(action.step, self.step_duration_s)))
+
+    def _flush(self) -> None:
+        if self.unsent is None:
+            self._flush_timer.cancel()
+        elif self.action_pub.get_subscription_count() >= 1:
+            action, self.unsent = self.unsent, None
+            self._flush_timer.cancel()
+            self._publish(action)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -160,6 +160,11 @@ class TaskOutcome:
     y: float
 
 
+#: ``AttemptDecision.reason`` (and the service reply's) of a trust server that has
+#: no trust for the step yet, e.g. one just restarted: not a refusal, ask again
+NOT_READY = "not_ready"
+
+
 @dataclass(frozen=True)
 class AttemptDecision:
     """The reply of should_attempt_task (SPEC sections 6 and 8)."""

@@ -43,6 +43,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from mhmr_common import auth, convert, names
 from mhmr_common.checkpoint import open_checkpoint
+from mhmr_common.protocol import NOT_READY
 from mhmr_common.ros_glue import HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
@@ -276,7 +277,7 @@ class TrustServerNode(TeamNode):
 
     def _on_should_attempt(self, request, response):
         if self.core is None or self.snapshot is None:
-            response.attempt, response.reason = False, "not_ready"
+            response.attempt, response.reason = False, NOT_READY
             response.errors = ["the trust server has no episode yet"]
             return response
         agent = self.index_of.get(request.agent_id, -1)
