@@ -64,8 +64,7 @@ def test_sixty_node_processes_on_one_domain_are_all_discovered(ros_env, spawn, l
     count = 60
     names = [f"probe_{i:03d}" for i in range(count)]
     t0 = time.monotonic()
-    for name in names:
-        spawn(NODE, name, env=ros_env, capture=False)  # no pipes: 60 chatty children
+    probes = {name: spawn(NODE, name, env=ros_env, capture=False) for name in names}  # no pipes: 60 chatty children
     spawned = time.monotonic() - t0
     result = _observe(spawn, line_waiter, ros_env, names, timeout=180.0)
     elapsed = time.monotonic() - t0
@@ -73,7 +72,10 @@ def test_sixty_node_processes_on_one_domain_are_all_discovered(ros_env, spawn, l
           f"{len(result['seen'])}/{count}, all after {result['all_at']} s of observing "
           f"({elapsed:.1f} s since the first spawn), domain {ros_env['ROS_DOMAIN_ID']}")
     missing = sorted(set(names) - set(result["seen"]))
-    assert not missing, f"not discovered within 180 s: {missing}"
+    # a probe that died is a different failure from one that lives on unseen: say which
+    states = {name: ("alive" if probes[name].poll() is None else f"exited {probes[name].returncode}")
+              for name in missing}
+    assert not missing, f"not discovered within 180 s: {states}"
     assert result["all_at"] < 120.0
 
 
