@@ -69,25 +69,13 @@ def stop_all(procs, grace_s: float = 5.0) -> None:
         stop_process(proc, grace_s=0.0)
 
 
-def _clean_dead_shared_memory() -> None:
-    """Remove the Fast DDS shared-memory files of processes that are gone.
-
-    Tests kill processes on purpose (SIGKILL in the fault tests, os._exit in
-    probes that skip rclpy's teardown), and each leaves segments and port files
-    in /dev/shm; hundreds accumulate over a run. ``fastdds shm clean`` removes
-    only those whose owner is dead, so a session starts, and leaves, clean."""
-    import shutil
-    tool = shutil.which("fastdds")
-    if tool is not None:
-        subprocess.run([tool, "shm", "clean"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, timeout=60, check=False)
-
-
 @pytest.fixture(scope="session", autouse=True)
 def clean_shared_memory():
-    _clean_dead_shared_memory()
+    """Tests kill processes on purpose (SIGKILL in the fault tests, os._exit in
+    probes that skip rclpy's teardown): start, and leave, with a clean /dev/shm."""
+    _ros_env.clean_dead_shared_memory()
     yield
-    _clean_dead_shared_memory()
+    _ros_env.clean_dead_shared_memory()
 
 
 @pytest.fixture

@@ -36,7 +36,8 @@ from pathlib import Path
 
 from mhmr_common.auth import new_key_file
 from mhmr_common.config import ConfigError, config_dir, dump
-from mhmr_common.ros_env import DISCOVERY_MODES, child_environment, free_domain_id, release_domain_id
+from mhmr_common.ros_env import (DISCOVERY_MODES, child_environment, clean_dead_shared_memory, free_domain_id,
+                                  release_domain_id)
 from mhmr_common.team import build_team
 
 #: after SIGINT, and again after SIGTERM, before the next signal
@@ -198,7 +199,7 @@ class Team:
                 if c.popen is not None:
                     c.popen.wait()  # reap: after SIGKILL this returns at once
             if any(c.popen is not None and c.popen.returncode < 0 for c in self.children):
-                self._clean_dead_shared_memory()
+                clean_dead_shared_memory(self.env)
             if self._own_domain and not getattr(self, "_released", False):
                 release_domain_id(self.domain)
                 self._released = True
@@ -244,26 +245,12 @@ class Team:
             raise TeamError(f"{c.name} exited with {status}{limit}; log: {c.log_path}", rows, _tail(c.log_path))
         self.respawns[c.name] = used + 1
         if c.popen.returncode < 0:
-            self._clean_dead_shared_memory()
+            clean_dead_shared_memory(self.env)
         count = f"{used + 1} of {self.max_respawns}"
         with open(c.log_path, "ab") as log:
             log.write(f"--- respawned after {status} ({count})\n".encode())
         self._spawn(c)
         print(f"mhmr: {c.name} exited with {status}; restarted ({count})", file=sys.stderr)
-
-    def _clean_dead_shared_memory(self) -> None:
-        """A process killed by a signal leaves its Fast DDS shared-memory files in
-        /dev/shm (thousands after a day of fault tests). ``fastdds shm clean``
-        removes only those whose owner is gone, on this host; without the tool
-        they stay."""
-        tool = shutil.which("fastdds", path=self.env.get("PATH"))
-        if tool is None:
-            return
-        try:
-            subprocess.run([tool, "shm", "clean"], env=self.env, stdin=subprocess.DEVNULL,
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=30, check=False)
-        except (OSError, subprocess.TimeoutExpired):
-            pass  # best effort: a leftover segment costs memory, not correctness
 
     def __enter__(self) -> "Team":
         try:

@@ -197,3 +197,26 @@ def child_environment(domain_id: int, hosts: str = "localhost",
         else:
             env[key] = value
     return env
+
+
+def clean_dead_shared_memory(env: dict[str, str] | None = None) -> None:
+    """Remove the Fast DDS shared-memory files of processes that are gone.
+
+    A process killed by a signal (or leaving by ``os._exit``) cannot remove its
+    segments and port files from /dev/shm; thousands pile up over a day of fault
+    tests. ``fastdds shm clean`` removes only those whose owner is dead, on this
+    host. Best effort: without the tool (it comes with the Fast DDS install,
+    found on ``env``'s PATH) the files stay, which costs memory, not correctness.
+    """
+    import shutil
+    import subprocess
+
+    env = dict(os.environ if env is None else env)
+    tool = shutil.which("fastdds", path=env.get("PATH"))
+    if tool is None:
+        return
+    try:
+        subprocess.run([tool, "shm", "clean"], env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, timeout=60, check=False)
+    except (OSError, subprocess.TimeoutExpired):
+        pass
