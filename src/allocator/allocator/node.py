@@ -52,8 +52,6 @@ class AllocatorNode(TeamNode):
         self.create_subscription(EpisodeControl, names.EPISODE_CONTROL, self._on_control, LATCHED_QOS)
         self.core = Allocator(self.cfg, self.specs)
         self.run: int | None = None
-        #: history that reached a restarted process before the latched RESET did
-        self.early: list = []
         self.readiness_timer(self._announce)
 
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -67,10 +65,7 @@ class AllocatorNode(TeamNode):
             self.next_step = 0
             self.new_run()
             self._restore()
-            early, self.early = self.early, []
-            for handler, sample in early:
-                if sample.run == self.run:
-                    handler(sample)
+            self.replay_held()
 
     def _restore(self) -> None:
         saved = self.checkpoint.load(self.run) if self.checkpoint is not None else None
@@ -90,7 +85,7 @@ class AllocatorNode(TeamNode):
 
     def _on_state(self, msg: WorldState) -> None:
         if self.run is None:
-            self.early.append((self._on_state, msg))
+            self.hold_until_reset(self._on_state, msg)
         elif msg.run == self.run and not msg.done:
             self.run_started = True
             self.states[msg.step] = msg
@@ -98,7 +93,7 @@ class AllocatorNode(TeamNode):
 
     def _on_trust(self, msg: TrustState) -> None:
         if self.run is None:
-            self.early.append((self._on_trust, msg))
+            self.hold_until_reset(self._on_trust, msg)
         elif msg.run == self.run:
             self.trust[msg.step] = msg
             self._advance()

@@ -72,6 +72,7 @@ class TeamNode(Node):
         #: publishers whose last samples must reach every reader before the
         #: process exits (drained by spin_nodes when the run ends normally)
         self.exit_publishers: list = []
+        self._held: list = []  # see hold_until_reset
         #: completed by finish(); spin_nodes shares one future among a process's nodes
         self.finished: Future = Future()
 
@@ -110,6 +111,19 @@ class TeamNode(Node):
         the next RESET: 20 processes waking 20 times a second each for nothing
         cost the lockstep CPU it needs."""
         self._readiness_timer = self.wall_timer(period_s, announce)
+
+    def hold_until_reset(self, handler: Callable, sample) -> None:
+        """Keep a sample that came before this process's first RESET. A
+        restarted node hears the topics' history as soon as it matches, often
+        before the latched RESET; dropped, those steps would never come again."""
+        self._held.append((handler, sample))
+
+    def replay_held(self) -> None:
+        """Call once the RESET is handled: every held sample, in arrival order
+        (the handlers drop those of another run)."""
+        held, self._held = self._held, []
+        for handler, sample in held:
+            handler(sample)
 
     def new_run(self) -> None:
         """A RESET arrived: readiness starts over for the new run."""

@@ -85,8 +85,6 @@ class TrustServerNode(TeamNode):
         self.core: TrustServerCore | None = None
         self.run: int | None = None
         self.seed = 0
-        #: the world's history can reach a restarted process before the latched RESET does
-        self.early: list = []
         #: run -> last outcome sequence accepted before a restart; (run, sequence) let through since
         self.resumed_sequences: dict[int, int] = {}
         self.redelivered: set[tuple[int, int]] = set()
@@ -115,9 +113,7 @@ class TrustServerNode(TeamNode):
             self.republish = None
             self.new_run()
             self._resume()
-            early, self.early = self.early, []
-            for handler, sample in early:
-                handler(sample)
+            self.replay_held()
 
     def _resume(self) -> None:
         """Carry on from this run's checkpoint, if an earlier process of ours left one."""
@@ -170,7 +166,7 @@ class TrustServerNode(TeamNode):
 
     def _on_state(self, msg: WorldState) -> None:
         if self.run is None:
-            self.early.append((self._on_state, msg))
+            self.hold_until_reset(self._on_state, msg)
         elif msg.run == self.run and msg.step >= self.next_step:
             self.run_started = True
             self.states[msg.step] = msg
@@ -178,7 +174,7 @@ class TrustServerNode(TeamNode):
 
     def _on_outcomes(self, msg: TaskOutcomes, via: str) -> None:
         if self.run is None:
-            self.early.append((partial(self._on_outcomes, via=via), msg))
+            self.hold_until_reset(partial(self._on_outcomes, via=via), msg)
             return
         if not self._authentic(msg, via):
             return
