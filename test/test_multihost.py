@@ -14,6 +14,8 @@ Fast DDS segment, so the link below is the only path.
    its traffic really crossed the link (veth counters).
 2. Cutting the link mid-episode: the world marks every far agent lost, the
    episode still ends (metrics written, world exit 0) and every process stops.
+3. ``mhmr nodes --discovery subnet`` on host B finds the nodes of host A; a
+   host-only ``mhmr nodes`` there does not.
 
 Needs root (or CAP_SYS_ADMIN + CAP_NET_ADMIN) and iproute2; skips, saying why,
 where ``ip netns add`` is not permitted.
@@ -348,3 +350,26 @@ def test_cutting_the_link_marks_the_far_agents_lost_and_the_episode_still_ends(h
     log = team.child("world").log_path.read_text(errors="replace")
     not_lost = [name for name in agents if not re.search(rf"{name} missed \d+ steps: marked lost", log)]
     assert not not_lost, f"not marked lost after the cut: {not_lost}; log: {team.child('world').log_path}"
+
+
+@pytest.mark.timeout(300)
+def test_inspection_from_the_far_host_needs_the_teams_discovery(hosts, tmp_path):
+    # slow enough that the team is still stepping while both inspections run
+    cfg = load_config("2h2r", MODEL, overrides={"world": {"max_steps": 2000}})
+    with Team(cfg, PARITY_SEED, 0, 1, rate_hz=10.0, run_dir=tmp_path / "run", discovery="subnet",
+              launch_prefix=hosts.launch_prefix(cfg)) as team:
+        _wait_for_line(team.child("world").log_path, r"all nodes ready, stepping", "the first step", team,
+                       deadline_s=120.0)
+
+        def nodes_seen_from_b(*discovery: str) -> set[str]:
+            env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+            proc = subprocess.run([*hosts.prefix(hosts.b), sys.executable, "-m", "mhmr_bringup.cli", "nodes",
+                                   "--domain", str(team.domain), "--wait", "3", *discovery],
+                                  env=env, capture_output=True, text=True, timeout=120)
+            assert proc.returncode == 0, proc.stderr
+            return set(proc.stdout.split())
+
+        # the world, trust server and allocator run on host A: only the subnet profile reaches them
+        seen = nodes_seen_from_b("--discovery", "subnet")
+        assert {"/world", "/trust_server", "/allocator", "/human_1/agent", "/uav_1/agent"} <= seen, seen
+        assert "/world" not in nodes_seen_from_b(), "a host-only inspection reached the other host"

@@ -1,7 +1,9 @@
 """Inspection of a running team without ros2cli: topics, nodes, echo, hz, call.
 
-Each command joins the team's domain (``--domain N``) with the same host-only
-DDS profile the team uses, waits briefly for discovery, and reads the graph.
+Each command joins the team's domain (``--domain N``) with the DDS profile
+the team uses (``--discovery``: host-only by default, ``subnet`` for a team
+started with ``mhmr run --discovery subnet``), waits briefly for discovery,
+and reads the graph.
 Message types are resolved from the graph and imported by name, so any
 topic, ours or not, can be echoed.
 """
@@ -18,12 +20,14 @@ from typing import Any
 import yaml
 
 from mhmr_common.config import ConfigError
-from mhmr_common.ros_env import ros_environment
+from mhmr_common.ros_env import DISCOVERY_MODES, ros_environment
 
 
-def _join_domain(domain: int) -> None:
-    """Point this process's rclpy at ``domain`` before rclpy.init reads the env."""
-    for key, value in ros_environment(domain).items():
+def _join_domain(domain: int, discovery: str = "host") -> None:
+    """Point this process's rclpy at ``domain`` with the team's discovery
+    profile before rclpy.init reads the env. A host-only reader never finds
+    a team that spans the subnet, and the other way round."""
+    for key, value in ros_environment(domain, discovery=discovery).items():
         if value == "":
             os.environ.pop(key, None)
         else:
@@ -33,8 +37,8 @@ def _join_domain(domain: int) -> None:
 class Session:
     """rclpy up on the team's domain, one node, torn down on exit."""
 
-    def __init__(self, domain: int, discovery_s: float):
-        _join_domain(domain)
+    def __init__(self, domain: int, discovery_s: float, discovery: str = "host"):
+        _join_domain(domain, discovery)
         import rclpy
         from rclpy.experimental import EventsExecutor
         self.rclpy = rclpy
@@ -125,7 +129,7 @@ def _qos_for(session: Session, topic: str):
 
 
 def cmd_topics(args) -> int:
-    with Session(args.domain, args.wait) as s:
+    with Session(args.domain, args.wait, args.discovery) as s:
         for name, types in s.settle(lambda: sorted(s.node.get_topic_names_and_types())):
             print(f"{name}  [{', '.join(types)}]  publishers {s.node.count_publishers(name)}  "
                   f"subscribers {s.node.count_subscribers(name)}")
@@ -133,7 +137,7 @@ def cmd_topics(args) -> int:
 
 
 def cmd_nodes(args) -> int:
-    with Session(args.domain, args.wait) as s:
+    with Session(args.domain, args.wait, args.discovery) as s:
         me = s.node.get_name()
         found = s.settle(lambda: sorted(s.node.get_node_names_and_namespaces(), key=lambda t: (t[1], t[0])))
         for name, namespace in found:
@@ -143,7 +147,7 @@ def cmd_nodes(args) -> int:
 
 
 def cmd_echo(args) -> int:
-    with Session(args.domain, args.wait) as s:
+    with Session(args.domain, args.wait, args.discovery) as s:
         msg_type = import_type(_topic_type(s, args.topic))
         seen: list[Any] = []
 
@@ -164,7 +168,7 @@ def cmd_echo(args) -> int:
 
 
 def cmd_hz(args) -> int:
-    with Session(args.domain, args.wait) as s:
+    with Session(args.domain, args.wait, args.discovery) as s:
         msg_type = import_type(_topic_type(s, args.topic))
         stamps: list[float] = []
         s.node.create_subscription(msg_type, args.topic, lambda _m: stamps.append(time.monotonic()),
@@ -205,7 +209,7 @@ def cmd_call(args) -> int:
         values = yaml.safe_load(args.values) if args.values else {}
     except yaml.YAMLError:
         raise ConfigError(f"call: request {args.values!r} is not valid YAML, e.g. '{{agent_id: uav_1, poi_id: 3}}'") from None
-    with Session(args.domain, args.wait) as s:
+    with Session(args.domain, args.wait, args.discovery) as s:
         services = dict(s.node.get_service_names_and_types())
         end = time.monotonic() + 10.0
         while args.service not in services and time.monotonic() < end:
@@ -239,6 +243,8 @@ def add_parsers(sub) -> None:
         p.add_argument("--domain", type=domain_type, default=_env_domain(), required=_env_domain() is None,
                        help="ROS_DOMAIN_ID of the team (printed by `mhmr run`); default: $ROS_DOMAIN_ID")
         p.add_argument("--wait", type=positive_float("--wait"), default=2.0, help="seconds of discovery first")
+        p.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
+                       help="the team's discovery (`mhmr run --discovery`): host (default) or subnet")
         return p
     common(sub.add_parser("topics", help="list topics of a running team"))
     common(sub.add_parser("nodes", help="list nodes of a running team"))
