@@ -10,7 +10,13 @@ Measured side by side in one run, on this machine:
   publishes step k, N echo nodes answer k, the ticker waits for all N answers,
   and nothing else happens.
 
-It prints steps/s of each and the ratio real / bare (target: >= 0.5).
+- the interface floor (``interface_floor.py``): the same topics, message
+  types, sizes and QoS over the same four hops with no logic at all, an upper
+  bound (up to noise) for any implementation of this interface in rclpy here.
+
+It prints steps/s of each, the ratio real / bare (the issue's target: >= 0.5),
+and where the gap is: floor / bare (what the interface costs) and real / floor
+(what the logic, conversions and checkpoints cost).
 
     source scripts/env.sh && python bench/ros_steps.py [--team 10h10r] [--steps 300]
 """
@@ -28,6 +34,9 @@ from mhmr_bringup.orchestrator import Team, _signal_group
 from mhmr_common.config import load_config
 from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
 from mhmr_common.team import build_team
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from interface_floor import interface_floor  # noqa: E402  (a sibling script, not a package)
 
 BARRIER = r'''
 import os, sys, time
@@ -135,9 +144,11 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="mhmr-bench-") as tmp:
         for layout in args.layouts.split(","):
             bare = bare_barrier(n_agents, layout, args.steps, Path(tmp))
+            floor = interface_floor(args.team, layout, args.steps)
             real = real_team(args.team, args.model, layout, args.steps, Path(tmp))
-            print(f"layout {layout:7s}  real {real:8.1f} steps/s   bare barrier {bare:8.1f} steps/s   "
-                  f"ratio real/bare {real / bare:.2f}", flush=True)
+            print(f"layout {layout:7s}  real {real:7.1f}  floor {floor:7.1f}  bare barrier {bare:7.1f} steps/s   "
+                  f"ratio real/bare {real / bare:.2f}   floor/bare {floor / bare:.2f}   real/floor {real / floor:.2f}",
+                  flush=True)
     return 0
 
 

@@ -1,0 +1,48 @@
+"""The ROS benchmarks still run end to end (small team, few steps).
+
+Only that they run and print a rate: how fast is for the benchmarks to show
+side by side, never for a test to assert (2 noisy cores).
+"""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+RATE = r"(\d+\.\d) steps/s"
+
+
+def bench(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.timeout(400)
+def test_interface_floor_runs_every_variant_asked_for():
+    out = bench(str(BENCH / "interface_floor.py"), "--team", "2h2r", "--steps", "40", "--layouts", "process",
+                "--variants", "spec,shared_views")
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = re.findall(rf"^layout process\s+(\S+)\s+{RATE}$", out.stdout, re.MULTILINE)
+    assert [name for name, _ in rows] == ["spec", "shared_views"], out.stdout
+    assert all(float(rate) > 0 for _, rate in rows)
+
+
+def test_interface_floor_names_a_bad_variant_in_one_line():
+    out = bench(str(BENCH / "interface_floor.py"), "--variants", "spec,fast")
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "--variants" in out.stderr and "(got fast)" in out.stderr
+
+
+@pytest.mark.timeout(400)
+def test_ros_steps_prints_the_three_rates_and_their_ratios():
+    out = bench(str(BENCH / "ros_steps.py"), "--team", "2h2r", "--steps", "40", "--layouts", "single")
+    assert out.returncode == 0, out.stderr[-2000:]
+    line = next((l for l in out.stdout.splitlines() if l.startswith("layout single")), None)
+    assert line is not None, out.stdout
+    for label in ("real", "floor", "bare barrier"):
+        assert re.search(rf"{label}\s+\d+\.\d", line), line
+    for ratio in ("real/bare", "floor/bare", "real/floor"):
+        assert re.search(rf"{ratio} \d+\.\d\d", line), line
