@@ -190,31 +190,24 @@ def _role(role: str, team: str, steps: int, agents: list[str], variant: str) -> 
         executor.spin_once(timeout_sec=0.1)
 
 
-def interface_floor(team: str, layout: str, steps: int, variant: str = "spec") -> float:
-    """Steps/s of the floor for ``team`` in ``layout`` (process | single)."""
-    if variant not in VARIANTS:
-        raise ValueError(f"variant must be one of {', '.join(VARIANTS)} (got {variant!r})")
+def measure(helpers: list[list[str]], main: list[str], tag: str) -> float:
+    """Start ``helpers`` in the background and run ``main`` on a fresh domain of
+    this host; return the number ``main`` prints after ``tag``. The helpers are
+    stopped (SIGINT, then SIGKILL) and the domain released, whatever happens."""
     from mhmr_bringup.orchestrator import _signal_group
-    from mhmr_common.config import load_config
     from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
-    from mhmr_common.team import build_team
 
-    agents = [s.name for s in build_team(load_config(team, "ect"))]
-    me = [sys.executable, str(Path(__file__).resolve()), "--team", team, "--steps", str(steps), "--variant", variant]
     domain = free_domain_id()
     env = child_environment(domain)
-    quiet = {"env": env, "start_new_session": True, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
     procs = []
     try:
-        groups = [[a] for a in agents] if layout == "process" else [agents]
-        for group in groups:
-            procs.append(subprocess.Popen([*me, "--role", "agents", "--agents", ",".join(group)], **quiet))
-        for role in ("trust", "allocator"):
-            procs.append(subprocess.Popen([*me, "--role", role], **quiet))
-        world = subprocess.run([*me, "--role", "world"], env=env, capture_output=True, text=True, timeout=600)
-        line = next((l for l in world.stdout.splitlines() if l.startswith("FLOOR ")), None)
+        for argv in helpers:
+            procs.append(subprocess.Popen(argv, env=env, start_new_session=True,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        done = subprocess.run(main, env=env, capture_output=True, text=True, timeout=600)
+        line = next((l for l in done.stdout.splitlines() if l.startswith(tag + " ")), None)
         if line is None:
-            raise RuntimeError(f"the floor's world printed no result: {world.stderr.strip()[-500:]}")
+            raise RuntimeError(f"{Path(main[1]).name} printed no {tag} line: {done.stderr.strip()[-500:]}")
         return float(line.split()[1])
     finally:
         for p in procs:
@@ -226,6 +219,21 @@ def interface_floor(team: str, layout: str, steps: int, variant: str = "spec") -
                 _signal_group(p, 9)
                 p.wait()
         release_domain_id(domain)
+
+
+def interface_floor(team: str, layout: str, steps: int, variant: str = "spec") -> float:
+    """Steps/s of the floor for ``team`` in ``layout`` (process | single)."""
+    from mhmr_common.config import load_config
+    from mhmr_common.team import build_team
+
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {', '.join(VARIANTS)} (got {variant!r})")
+    agents = [s.name for s in build_team(load_config(team, "ect"))]
+    me = [sys.executable, str(Path(__file__).resolve()), "--team", team, "--steps", str(steps), "--variant", variant]
+    groups = [[a] for a in agents] if layout == "process" else [agents]
+    helpers = [[*me, "--role", "agents", "--agents", ",".join(group)] for group in groups]
+    helpers += [[*me, "--role", role] for role in ("trust", "allocator")]
+    return measure(helpers, [*me, "--role", "world"], "FLOOR")
 
 
 def main() -> int:

@@ -25,18 +25,16 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-from mhmr_bringup.orchestrator import Team, _signal_group
+from mhmr_bringup.orchestrator import Team
 from mhmr_common.config import load_config
-from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
 from mhmr_common.team import build_team
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from interface_floor import interface_floor  # noqa: E402  (a sibling script, not a package)
+from interface_floor import interface_floor, measure  # noqa: E402  (a sibling script, not a package)
 
 BARRIER = r'''
 import os, sys, time
@@ -85,29 +83,10 @@ def bare_barrier(n_agents: int, layout: str, steps: int, workdir: Path) -> float
     """Steps/s of the bare barrier with ``n_agents`` echo nodes."""
     script = workdir / "barrier.py"
     script.write_text(BARRIER)
-    domain = free_domain_id()
-    env = child_environment(domain)
-    procs = []
-    try:
-        groups = [[i] for i in range(n_agents)] if layout == "process" else [list(range(n_agents))]
-        for group in groups:
-            procs.append(subprocess.Popen([sys.executable, str(script), "echo", str(n_agents), str(steps),
-                                           ",".join(map(str, group))], env=env, start_new_session=True,
-                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        ticker = subprocess.run([sys.executable, str(script), "ticker", str(n_agents), str(steps)], env=env,
-                                capture_output=True, text=True, timeout=600)
-        line = next(l for l in ticker.stdout.splitlines() if l.startswith("BARE "))
-        return float(line.split()[1])
-    finally:
-        for p in procs:
-            _signal_group(p, 2)
-        for p in procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                _signal_group(p, 9)
-                p.wait()
-        release_domain_id(domain)
+    me = [sys.executable, str(script)]
+    groups = [[i] for i in range(n_agents)] if layout == "process" else [list(range(n_agents))]
+    helpers = [[*me, "echo", str(n_agents), str(steps), ",".join(map(str, group))] for group in groups]
+    return measure(helpers, [*me, "ticker", str(n_agents), str(steps)], "BARE")
 
 
 _STAMP = re.compile(r"\[(\d+\.\d+)\] \[world\]: run 0: (all nodes ready, stepping|done after (\d+) steps)")
