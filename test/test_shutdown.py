@@ -7,6 +7,10 @@
 - The world SIGKILLed in the middle of run 1 of 2: exit code 1, one line on
   stderr naming the world and its log, every other process stopped, and run 0's
   metrics (printed and in ``metrics_run0.json``) kept.
+- SIGINT to a node process while one of its callbacks runs: the callback is not
+  interrupted (a KeyboardInterrupt raised where the C++ executor called into
+  Python used to abort the process: "Fatal Python error: Aborted"), and the
+  process ends cleanly once it returns.
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ import pytest
 
 from mhmr_bringup.episode import run_episode
 from mhmr_common.config import load_config
+from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
 
 STARTUP_TIMEOUT_S = 120.0   # a loaded 2-core machine: imports + discovery of 7 processes
 EXIT_TIMEOUT_S = 25.0       # the orchestrator gives SIGINT 5 s, SIGTERM 5 s, then SIGKILLs
@@ -162,3 +167,56 @@ def test_world_crash_fails_the_run_and_keeps_finished_runs(tmp_path):
         assert "run 0 " in out and "run 1 " not in out        # run 0's metrics were printed, too
     finally:
         kill_leftovers(proc, run_dir)
+
+
+BUSY_NODE = """
+import sys, time
+from rclpy.node import Node
+from mhmr_common.ros_glue import spin_nodes
+
+class Busy(Node):
+    def __init__(self):
+        super().__init__("busy")
+        self.started = False
+        self.create_timer(0.05, self.work)
+
+    def work(self):
+        if self.started:
+            return
+        self.started = True
+        print("in callback", flush=True)
+        end = time.monotonic() + 2.0
+        try:
+            while time.monotonic() < end:
+                sum(range(1000))  # Python bytecode, where a KeyboardInterrupt would land
+        except BaseException as exc:
+            print(f"interrupted by {type(exc).__name__}", flush=True)
+            raise
+        print("callback finished", flush=True)
+
+sys.exit(spin_nodes(lambda: [Busy()], []))
+"""
+
+
+@pytest.mark.timeout(120)
+def test_sigint_during_a_callback_lets_it_finish_and_exits_cleanly(tmp_path):
+    script = tmp_path / "busy.py"
+    script.write_text(BUSY_NODE)
+    domain = free_domain_id()
+    try:
+        proc = subprocess.Popen([sys.executable, str(script)], env=dict(child_environment(domain), PYTHONUNBUFFERED="1"),
+                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        try:
+            assert proc.stdout.readline().strip() == "in callback"
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    finally:
+        release_domain_id(domain)
+    assert "interrupted" not in out and "callback finished" in out, out + err
+    assert "Fatal Python error" not in err and "terminate called" not in err, err[-2000:]
+    assert proc.returncode == 0, err[-2000:]

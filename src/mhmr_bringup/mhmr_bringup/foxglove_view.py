@@ -165,11 +165,14 @@ def main(args: list[str] | None = None) -> None:
     from rclpy.experimental import EventsExecutor
     from rclpy.utilities import remove_ros_args
 
+    from mhmr_common.ros_glue import quiet_sigint
+
     argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(prog="foxglove_view", description="serve a running mhmr team to Foxglove")
     parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="WebSocket port on 127.0.0.1 (0 = any free)")
     parser.add_argument("--map-size", type=float, default=100.0, help="side of the square map, metres")
     options = parser.parse_args(remove_ros_args(argv)[1:])
+    quiet_sigint()  # a KeyboardInterrupt inside a callback would abort the process
     rclpy.init(args=argv)
     node = None
     try:

@@ -178,6 +178,23 @@ def use_sim_time(node: Node) -> None:
     node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
 
 
+def quiet_sigint() -> None:
+    """Make SIGINT do nothing at the Python level; call before rclpy.init.
+
+    rclpy's own (C-level) handlers, installed by init on top of whatever is
+    there, turn SIGINT and SIGTERM into a context shutdown that wakes the
+    executor, which ends a ``while rclpy.ok()`` spin loop. Python's default
+    SIGINT handler would also raise KeyboardInterrupt wherever the main thread
+    runs Python next: inside a callback, or where the C++ executor reads a
+    Python attribute, where it cannot be caught and aborts the process
+    ("terminate called after throwing pybind11::error_already_set", "Fatal
+    Python error: Aborted").
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, lambda signum, frame: None)
+
+
 def spin_nodes(make_nodes: Callable[[], list[Node]], args: list[str] | None = None) -> int:
     """Init rclpy, build the nodes, spin them on one EventsExecutor, shut down.
 
@@ -189,9 +206,7 @@ def spin_nodes(make_nodes: Callable[[], list[Node]], args: list[str] | None = No
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
 
-    # rclpy's own (C-level) handlers turn SIGINT and SIGTERM into a context
-    # shutdown that wakes the executor; a Python handler would never run while
-    # the main thread is inside the C++ executor, so install none
+    quiet_sigint()
     rclpy.init(args=args if args is not None else sys.argv)
     nodes: list[Node] = []
     code = 0
@@ -219,6 +234,11 @@ def spin_nodes(make_nodes: Callable[[], list[Node]], args: list[str] | None = No
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 2
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down while the nodes were being built:
+        # what that made rclpy raise there is the stop, not a failure
     finally:
         code = max([code] + [getattr(n, "exit_code", 0) for n in nodes])
         for node in nodes:
