@@ -3,14 +3,17 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 import yaml
 
 from mhmr_bringup.orchestrator import Team
 from mhmr_common.config import load_config
+from mhmr_common.ros_env import free_domain_id, release_domain_id
 
 
 @pytest.fixture(scope="module")
@@ -76,3 +79,20 @@ def test_unknown_topic_is_a_clear_error(team):
     echo = mhmr(team, "echo", "/no/such/topic", "--once", "--wait", "2")
     assert echo.returncode == 2
     assert "/no/such/topic" in echo.stderr and "Traceback" not in echo.stderr
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_ends_an_inspection_with_one_line():
+    domain = free_domain_id()  # an empty domain: `topics` keeps discovering for its --wait
+    try:
+        env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+        proc = subprocess.Popen([sys.executable, "-m", "mhmr_bringup.cli", "topics", "--wait", "60",
+                                 "--domain", str(domain)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True)
+        time.sleep(4.0)  # imports and rclpy.init done, inside the discovery wait
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        release_domain_id(domain)
+    assert proc.returncode == 130, err
+    assert err.strip() == "mhmr: interrupted", err

@@ -40,8 +40,15 @@ class Session:
     def __init__(self, domain: int, discovery_s: float, discovery: str = "host"):
         _join_domain(domain, discovery)
         import rclpy
+        from rclpy.executors import ExternalShutdownException
         from rclpy.experimental import EventsExecutor
+
+        from mhmr_common.ros_glue import quiet_sigint
         self.rclpy = rclpy
+        self._shut_down = ExternalShutdownException
+        # Ctrl-C shuts the context down (rclpy's handler); spin() turns that into
+        # the KeyboardInterrupt `mhmr` reports, outside any callback
+        quiet_sigint()
         rclpy.init(args=[])
         self.node = rclpy.create_node(f"mhmr_inspect_{os.getpid()}")
         self.executor = EventsExecutor()
@@ -51,7 +58,12 @@ class Session:
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=min(0.1, max(0.0, end - time.monotonic())))
+            if not self.rclpy.ok():
+                raise KeyboardInterrupt
+            try:
+                self.executor.spin_once(timeout_sec=min(0.1, max(0.0, end - time.monotonic())))
+            except self._shut_down:
+                raise KeyboardInterrupt from None
 
     def settle(self, snapshot, quiet_s: float = 1.0, max_s: float = 10.0):
         """Keep discovering until ``snapshot()`` stops changing for ``quiet_s``
