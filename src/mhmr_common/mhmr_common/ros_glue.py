@@ -77,12 +77,23 @@ class TeamNode(Node):
         self.finished: Future = Future()
 
     def drain(self, *publishers, timeout_s: float = 2.0) -> None:
-        """Wait (bounded) until every reader acknowledged what these publishers
-        sent: a process that exits first takes unacknowledged samples with it,
-        so a recorder or a late reader would miss the last step."""
+        """Wait until every reader acknowledged what these publishers sent, for
+        ``timeout_s`` at most in all: a process that exits first takes
+        unacknowledged samples with it, so a recorder or a late reader would
+        miss the last step. A reader that was killed never acknowledges; the
+        publishers are polled together, so it costs the deadline once, not a
+        full wait for each publisher it read from (21 for the allocator)."""
+        import time
+
         from rclpy.duration import Duration
-        for pub in publishers:
-            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+        now = Duration(seconds=0)
+        end = time.monotonic() + timeout_s
+        pending = list(publishers)
+        while pending:
+            pending = [pub for pub in pending if not pub.wait_for_all_acked(now)]
+            if not pending or time.monotonic() >= end:
+                return
+            time.sleep(0.005)
 
     def finish(self, code: int = 0) -> None:
         """Ask the process to exit with ``code`` once this callback returns."""
