@@ -86,11 +86,11 @@ class TeamNode(Node):
         import time
 
         from rclpy.duration import Duration
-        now = Duration(seconds=0)
+        no_wait = Duration(seconds=0)
         end = time.monotonic() + timeout_s
         pending = list(publishers)
         while pending:
-            pending = [pub for pub in pending if not pub.wait_for_all_acked(now)]
+            pending = [pub for pub in pending if not pub.wait_for_all_acked(no_wait)]
             if not pending or time.monotonic() >= end:
                 return
             time.sleep(0.005)
