@@ -20,10 +20,8 @@ import sys
 
 from mhmr_interfaces.msg import AgentView as AgentViewMsg
 from mhmr_interfaces.msg import Assignments, EpisodeControl, TrustState, WorldState
-from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
-from mhmr_common.checkpoint import open_checkpoint
 from mhmr_common.protocol import agent_view
 from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes,
                                   use_sim_time)
@@ -37,10 +35,7 @@ class AllocatorNode(TeamNode):
         super().__init__(names.ALLOCATOR_NODE)
         use_sim_time(self)
         self.specs = build_team(self.cfg)
-        self.declare_parameter("checkpoint_dir", "", ParameterDescriptor(
-            description="directory of the durable state (SQLite) a restarted allocator resumes from; "
-                        "empty = no checkpoints"))
-        self.checkpoint = open_checkpoint(self.get_parameter("checkpoint_dir").value, self.get_fully_qualified_name())
+        self.use_checkpoints("allocator")
         self.pub = self.create_publisher(Assignments, names.ASSIGNMENTS, STEP_QOS)
         # latched, depth 1: a restarted agent gets its latest view at once
         self.view_pubs = [self.create_publisher(AgentViewMsg, names.agent_topic(s.name, names.AGENT_VIEW), LATCHED_QOS)
@@ -68,7 +63,7 @@ class AllocatorNode(TeamNode):
             self.replay_held()
 
     def _restore(self) -> None:
-        saved = self.checkpoint.load(self.run) if self.checkpoint is not None else None
+        saved = self.saved(self.run)
         if saved is None:
             return
         step, state = saved

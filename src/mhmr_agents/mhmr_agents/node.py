@@ -28,7 +28,6 @@ from mhmr_interfaces.srv import ShouldAttemptTask
 from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
-from mhmr_common.checkpoint import open_checkpoint
 from mhmr_common.protocol import NOT_READY, AgentAction, AttemptDecision
 from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
@@ -51,10 +50,7 @@ class AgentNode(TeamNode):
             raise SystemExit(f"error: agent namespace /{name} is not in team {self.cfg['team']['name']} "
                              f"(allowed: {', '.join(by_name)})")
         self.spec = by_name[name]
-        self.declare_parameter("checkpoint_dir", "", ParameterDescriptor(
-            description="directory of the durable state (SQLite) a restarted agent resumes from; "
-                        "empty = no checkpoints"))
-        self.checkpoint = open_checkpoint(self.get_parameter("checkpoint_dir").value, self.get_fully_qualified_name())
+        self.use_checkpoints("agent")
         self.action_pub = self.create_publisher(AgentActionMsg, names.AGENT_ACTION, STEP_QOS)
         self.client = self.create_client(ShouldAttemptTask, names.SHOULD_ATTEMPT_TASK)
         self.exit_publishers = [self.action_pub]
@@ -81,12 +77,12 @@ class AgentNode(TeamNode):
             self.finish(0)
         elif msg.command == EpisodeControl.COMMAND_RESET and msg.run != self.run:
             run, seed = int(msg.run), int(msg.seed)
-            saved = self.checkpoint.load(run) if self.checkpoint is not None else None
+            saved = self.saved(run)
             q = None
             if self.cfg["agents"]["carry_q"]:
                 if self.core is not None:
                     q = self.core.q
-                elif saved is None and self.checkpoint is not None and (before := self.checkpoint.load(run - 1)):
+                elif saved is None and (before := self.saved(run - 1)):
                     q = QAgent.q_from_state_dict(before[1]["core"])  # restarted between two runs
             self.run, self.seed = run, seed
             self.core = QAgent(self.cfg, self.spec, seed, run, q)

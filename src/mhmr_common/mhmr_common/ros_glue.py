@@ -26,6 +26,7 @@ from builtin_interfaces.msg import Time
 from mhmr_interfaces.msg import Heartbeat
 
 from . import names
+from .checkpoint import Checkpoint, open_checkpoint
 from .config import ConfigError, read_yaml, validate
 
 #: per-step traffic: reliable, deep enough that a slow reader never drops a step
@@ -73,6 +74,8 @@ class TeamNode(Node):
         #: process exits (drained by spin_nodes when the run ends normally)
         self.exit_publishers: list = []
         self._held: list = []  # see hold_until_reset
+        self._readiness_timer = None  # see readiness_timer
+        self.checkpoint: Checkpoint | None = None  # see use_checkpoints
         #: completed by finish(); spin_nodes shares one future among a process's nodes
         self.finished: Future = Future()
 
@@ -116,6 +119,20 @@ class TeamNode(Node):
 
     READY_RESEND_S = 0.5
 
+    def use_checkpoints(self, what: str) -> None:
+        """Declare ``checkpoint_dir`` and open this node's checkpoint there
+        (``self.checkpoint``; None when the directory is empty). ``what`` names
+        the node in the parameter's description."""
+        self.declare_parameter("checkpoint_dir", "", ParameterDescriptor(
+            description=f"directory of the run's durable state (SQLite, set by the orchestrator) a restarted "
+                        f"{what} resumes from; empty = no checkpoints"))
+        self.checkpoint = open_checkpoint(self.get_parameter("checkpoint_dir").value, self.get_fully_qualified_name())
+
+    def saved(self, run: int) -> tuple[int, dict] | None:
+        """(step, state) of this node's latest checkpoint of ``run``; None
+        without checkpoints or without a save of that run."""
+        return None if self.checkpoint is None else self.checkpoint.load(run)
+
     def readiness_timer(self, announce: Callable[[], None], period_s: float = 0.05) -> None:
         """Poll ``announce`` (which calls report_readiness) until the run starts.
         The timer stops once the run's first state arrived and starts again on
@@ -142,18 +159,16 @@ class TeamNode(Node):
         self._last_ready = None
         self._waiting_since = None
         self._said_why = False
-        timer = getattr(self, "_readiness_timer", None)
-        if timer is not None and timer.is_canceled():
-            timer.reset()
+        if self._readiness_timer is not None and self._readiness_timer.is_canceled():
+            self._readiness_timer.reset()
 
     def report_readiness(self, run: int | None, missing: list[str]) -> None:
         """Call from the readiness timer. READY goes out again every
         READY_RESEND_S until the run's first state arrives: one latched sample
         is not always delivered to a reader that matches late, a repeated one is."""
         if getattr(self, "run_started", False):
-            timer = getattr(self, "_readiness_timer", None)
-            if timer is not None:
-                timer.cancel()
+            if self._readiness_timer is not None:
+                self._readiness_timer.cancel()
             return
         if run is None and not missing:
             return
