@@ -37,12 +37,11 @@ from geometry_msgs.msg import Point
 from mhmr_interfaces.msg import EpisodeControl, TaskOutcomes, TrustState, WorldState
 from mhmr_interfaces.srv import ShouldAttemptTask
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mhmr_common import auth, convert, names
-from mhmr_common.checkpoint import open_checkpoint
 from mhmr_common.protocol import NOT_READY
 from mhmr_common.ros_glue import HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
@@ -66,10 +65,7 @@ class TrustServerNode(TeamNode):
                         "orchestrator); empty = outcomes are not authenticated"))
         key_file = self.get_parameter("outcome_key_file").value
         self.verifier = auth.OutcomeVerifier(auth.read_key_file(key_file) if key_file else None)
-        self.declare_parameter("checkpoint_dir", "", ParameterDescriptor(
-            description="directory of the run's durable state (set by the orchestrator); a restarted server "
-                        "resumes from it; empty = no checkpoints"))
-        self.checkpoint = open_checkpoint(self.get_parameter("checkpoint_dir").value, self.get_fully_qualified_name())
+        self.use_checkpoints("trust server")
         # with history, so that a restarted allocator or agent can catch up on trust too
         self.state_pub = self.create_publisher(TrustState, names.TRUST_STATE, HISTORY_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, names.TRUST_MARKERS, 10)
@@ -117,7 +113,7 @@ class TrustServerNode(TeamNode):
 
     def _resume(self) -> None:
         """Carry on from this run's checkpoint, if an earlier process of ours left one."""
-        saved = self.checkpoint.load(self.run) if self.checkpoint is not None else None
+        saved = self.saved(self.run)
         if saved is None:
             return
         step, state = saved
@@ -136,12 +132,12 @@ class TrustServerNode(TeamNode):
         self.republish = state["trust_state"]
         self.get_logger().warning(f"run {self.run}: resumed from the checkpoint of step {step}")
 
-    def _resume_state(self, trust_state: TrustState) -> dict:
-        """What _resume needs to carry on exactly after the step just computed."""
+    def _resume_state(self, trust_state: bytes) -> dict:
+        """What _resume needs to carry on exactly after the step just computed
+        (``trust_state``: the step's TrustState, serialized)."""
         return {"seed": self.seed, "model": self.model, "core": self.core.state_dict(),
                 "last_sequence": dict(self.verifier.last_sequence), "rejected": dict(self.verifier.rejected),
-                "snapshot": self.snapshot, "next_step": self.next_step,
-                "trust_state": serialize_message(trust_state)}
+                "snapshot": self.snapshot, "next_step": self.next_step, "trust_state": trust_state}
 
     def _announce(self) -> None:
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
@@ -149,7 +145,7 @@ class TrustServerNode(TeamNode):
         self.report_readiness(self.run, missing)
         if self.run is not None and self._may_publish():
             if self.republish is not None:
-                self.state_pub.publish(deserialize_message(self.republish, TrustState))
+                self.state_pub.publish(self.republish)
                 self.republish = None
             self._advance()
 
@@ -239,13 +235,14 @@ class TrustServerNode(TeamNode):
             self.next_step = k + 1
             stamp = sim_stamp(k, self.step_duration_s)
             n = len(self.specs)
-            msg = convert.trust_state_to_msg(
+            # serialized once: the checkpoint keeps these bytes, and they are what goes out
+            data = serialize_message(convert.trust_state_to_msg(
                 self.core.trust_table(), self.core.overall_trust(), [self.core.facets(i) for i in range(n)],
-                [self.core.direct_observations(i) for i in range(n)], self.specs, self.model, self.run, k, stamp)
+                [self.core.direct_observations(i) for i in range(n)], self.specs, self.model, self.run, k, stamp))
             if self.checkpoint is not None:
                 # before publishing: any step a reader may have seen, a restarted server can publish again
-                self.checkpoint.save(self.run, k, self._resume_state(msg))
-            self.state_pub.publish(msg)
+                self.checkpoint.save(self.run, k, self._resume_state(data))
+            self.state_pub.publish(data)
             if self.markers_pub.get_subscription_count():  # only for someone watching (RViz, Foxglove)
                 self.markers_pub.publish(self._markers(state, stamp))
 
