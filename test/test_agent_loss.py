@@ -17,22 +17,11 @@ import time
 import pytest
 
 from mhmr_bringup.orchestrator import Team
-from mhmr_common.checkpoint import Checkpoint
 from mhmr_common.config import load_config
 from mhmr_common.team import build_team
+from test_restart import latest_checkpoint
 
 VICTIM = "human_1"
-
-
-def _latest(path, run: int = 0):
-    """The latest checkpoint of ``run`` or None (the file may not exist yet)."""
-    if not path.exists():
-        return None
-    cp = Checkpoint(path)
-    try:
-        return cp.load(run)
-    finally:
-        cp.close()
 
 
 def _wait_for(predicate, what: str, timeout_s: float = 180.0, every_s: float = 0.02):
@@ -58,18 +47,18 @@ def test_a_killed_agent_is_marked_lost_released_and_rejoins_from_its_checkpoint(
     with Team(cfg, 11, 0, 1, "process", rate_hz=20.0, run_dir=run_dir, world_params=world) as team:
 
         def victim_has_a_task():
-            saved = _latest(allocator_state)
+            saved = latest_checkpoint(allocator_state)
             if saved is None or saved[0] < 10:
                 return None
             view = saved[1]["views"][index]
             return (saved[0], view.poi_id) if view.poi_id >= 0 and not view.me.lost else None
 
         killed_at, task = _wait_for(victim_has_a_task, f"{VICTIM} to hold a task after step 10")
-        acted_before = _latest(victim_state)[0]
+        acted_before = latest_checkpoint(victim_state)[0]
         os.killpg(team.child(VICTIM).popen.pid, signal.SIGKILL)
 
         def victim_lost():
-            saved = _latest(allocator_state)
+            saved = latest_checkpoint(allocator_state)
             view = saved[1]["views"][index] if saved else None
             return (saved[0], view) if view is not None and view.me.lost else None
 
@@ -89,6 +78,6 @@ def test_a_killed_agent_is_marked_lost_released_and_rejoins_from_its_checkpoint(
     assert len(rows) == 1 and rows[0]["run"] == 0 and 0.0 <= rows[0]["success_rate"] <= 1.0
     assert (run_dir / "metrics_run0.json").exists()
     # it acted again after it came back: its checkpoint moved past the rejoin step
-    assert _latest(victim_state)[0] >= int(back.group(1))
+    assert latest_checkpoint(victim_state)[0] >= int(back.group(1))
     print(f"{VICTIM}: task {task} at step {killed_at}, lost by step {lost_step}, "
           f"rejoined at step {back.group(1)}")

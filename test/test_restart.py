@@ -62,16 +62,21 @@ def asking_step(cfg: dict, seed: int, after: int) -> int:
     return later[0]
 
 
-def trust_checkpoint_step(team: Team, run: int = 0) -> int:
-    """The last step the trust server saved (-1 before its first save)."""
-    path = team.state_dir / f"{names.TRUST_SERVER_NODE}.sqlite"
+def latest_checkpoint(path, run: int = 0):
+    """(step, state) of the latest checkpoint of ``run`` in ``path``, read
+    while its node runs; None before the first save (or the file)."""
     if not path.exists():
-        return -1
+        return None
     checkpoint = Checkpoint(path)
     try:
-        saved = checkpoint.load(run)
+        return checkpoint.load(run)
     finally:
         checkpoint.close()
+
+
+def trust_checkpoint_step(team: Team, run: int = 0) -> int:
+    """The last step the trust server saved (-1 before its first save)."""
+    saved = latest_checkpoint(team.state_dir / f"{names.TRUST_SERVER_NODE}.sqlite", run)
     return -1 if saved is None else saved[0]
 
 
