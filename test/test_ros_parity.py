@@ -19,13 +19,13 @@ SEED = 11
 EPISODE_TIMEOUT_S = 240.0
 
 
-def batch_rows(team: str, model: str, runs: int) -> list[dict]:
-    cfg = load_config(team, model)
+def batch_rows(team: str, model: str, runs: int, overrides: dict | None = None) -> list[dict]:
+    cfg = load_config(team, model, overrides)
     return [run_episode(cfg, SEED, run).row() for run in range(runs)]
 
 
-def ros_rows(team: str, model: str, layout: str, runs: int, run_dir) -> list[dict]:
-    cfg = load_config(team, model)
+def ros_rows(team: str, model: str, layout: str, runs: int, run_dir, overrides: dict | None = None) -> list[dict]:
+    cfg = load_config(team, model, overrides)
     with Team(cfg, SEED, 0, runs, layout, run_dir=run_dir) as t:
         return t.wait(timeout_s=EPISODE_TIMEOUT_S * runs)
 
@@ -51,3 +51,15 @@ def test_ros_team_reproduces_batch_metrics(team, model, layout, runs, tmp_path):
     assert [r["run"] for r in ros] == list(range(runs))
     for r, b in zip(ros, batch):
         assert_identical(r, b)
+
+
+REWARD_SIGNAL = {"models": {"ect": {"performance_signal": "reward"}}}
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("layout", ["process", "single"])
+def test_ect_reward_signal_reproduces_batch_metrics(layout, tmp_path):
+    ros = ros_rows("2h2r", "ect", layout, 1, tmp_path / "run", REWARD_SIGNAL)
+    batch = batch_rows("2h2r", "ect", 1, REWARD_SIGNAL)
+    assert batch[0] != batch_rows("2h2r", "ect", 1)[0]     # the switch reaches the model
+    assert_identical(ros[0], batch[0])

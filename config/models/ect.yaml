@@ -22,3 +22,6 @@ ect:
   better_margin: 0.25               # our choice: another agent is "significantly better" at 1.25x suitability
   horizon_s: 30.0                   # our choice: suitability = trust x skill / (1 + travel time / horizon)
   switch_cost: 0.1                  # our choice: refuse a change of attribute if trust - 0.1 < threshold
+  # paper: P is "a performance outcome (reward) in [0, 1]": quality = the world's performance
+  # quality P (our default); reward = the task's outcome as a reward, 1 for success, 0 for failure
+  performance_signal: quality

@@ -58,6 +58,7 @@ class Episode:
         snapshot = self.world.snapshot()
         self.trust.observe(self._last_outcomes, snapshot)           # trust "as of k-1"
         table = self.trust.trust_table()
+        self.world.note_trust(snapshot.step, table, self.trust.overall_trust())
         assignments = self.allocator.assign(snapshot, table)        # assignments k
         actions = []
         for agent, assignment in zip(self.agents, assignments):
@@ -69,7 +70,9 @@ class Episode:
 
     def finish(self) -> None:
         """Fold the last outcomes in, so final trust reflects the whole episode."""
-        self.trust.observe(self._last_outcomes, self.world.snapshot())
+        snapshot = self.world.snapshot()
+        self.trust.observe(self._last_outcomes, snapshot)
+        self.world.note_trust(snapshot.step, self.trust.trust_table(), self.trust.overall_trust())
         self._last_outcomes = ()
 
 

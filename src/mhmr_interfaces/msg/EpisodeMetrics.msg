@@ -51,3 +51,18 @@ float64 tasks_completed
 float64 attempts
 # Number of task attempts that failed.
 float64 failed_attempts
+
+# Trust against the truth (docs/metrics.md); NaN where undefined.
+# Mean |final pooled trust - observed success rate| over (agent, attribute) pairs with attempts,
+# weighted by attempts, in [0, 1].
+float64 trust_calibration_error
+# Spearman correlation, across (agent, attribute), of final pooled trust and true skill, in [-1, 1];
+# NaN when either is constant (e.g. NoTrust).
+float64 trust_skill_rank_corr
+# Fraction of trust updates (outcomes that changed the pooled trust in the acting agent on that
+# task) that raised it, in [0, 1]; NaN when trust never changed.
+float64 trust_rise_fraction
+# Mean over agents of final minus initial task-independent pooled trust, in [-1, 1].
+float64 trust_change
+# Number of outcomes that changed the pooled trust in the acting agent on that task.
+float64 trust_updates

@@ -10,6 +10,12 @@ checkpoint) rejoins from that step.
 
 It runs ``runs`` episodes in a row on the same processes: before each it
 latches an EpisodeControl RESET and waits for every node's READY heartbeat.
+
+It also reads ``/trust/state``, as any evaluator could, to score the team's
+trust against the truth only it knows (``core.calibration``): every step's
+trust is noted in step order, and an episode's metrics go out once the trust
+of its last step (the final outcomes folded in) has come, or after
+``trust_timeout_s`` without it (then scored on the last trust that came).
 """
 from __future__ import annotations
 
@@ -21,7 +27,7 @@ from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
-from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, WorldState
+from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, TrustState, WorldState
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 
@@ -53,6 +59,9 @@ class WorldNode(TeamNode):
             integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)]))
         self.declare_parameter("startup_timeout_s", 120.0, ParameterDescriptor(
             description="wall time to wait for every node to be READY before an episode"))
+        self.declare_parameter("trust_timeout_s", 10.0, ParameterDescriptor(
+            description="wall time to wait at an episode's end for the trust of its last step (calibration metrics)",
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)]))
         self.declare_parameter("run_dir", "", ParameterDescriptor(description="where metrics_run<k>.json go"))
         self.declare_parameter("outcome_key_file", "", ParameterDescriptor(
             description="file with the run's key for signing /world/task_outcomes (set by the orchestrator); "
@@ -64,6 +73,7 @@ class WorldNode(TeamNode):
         self.seed, self.first_run, self.runs = int(p("seed")), int(p("first_run")), int(p("runs"))
         self.rate_hz, self.action_timeout_s = float(p("rate_hz")), float(p("action_timeout_s"))
         self.lost_after, self.startup_timeout_s = int(p("lost_after")), float(p("startup_timeout_s"))
+        self.trust_timeout_s = float(p("trust_timeout_s"))
         self.run_dir = Path(p("run_dir")) if p("run_dir") else None
         # authenticated outcomes (mhmr_common.auth): signed, numbered 1, 2, ... per run
         self.outcome_key = auth.read_key_file(p("outcome_key_file")) if p("outcome_key_file") else None
@@ -86,6 +96,7 @@ class WorldNode(TeamNode):
             self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
                                      self._on_action, STEP_QOS)
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
+        self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, HISTORY_QOS)
         # the trust server and the allocator read state (agents get their views from the
         # allocator); every node reads control; the trust server reads outcomes
         self.exit_publishers = [self.state_pub, self.outcomes_pub, self.metrics_pub, self.control_pub]
@@ -94,6 +105,8 @@ class WorldNode(TeamNode):
         self.ready: dict[str, int] = {}
         self.run = self.first_run
         self.world: World | None = None
+        self.trust_states: dict[int, TrustState] = {}   # step -> trust not yet noted (arrived early)
+        self.ending_at: float | None = None             # the last step is out: metrics wait for its trust until then
         self.actions: dict[int, AgentAction] = {}
         self.missed = [0] * n
         self.deadline = 0.0
@@ -126,6 +139,8 @@ class WorldNode(TeamNode):
 
     def _begin_episode(self) -> None:
         self.world = World(self.cfg, self.seed, self.run)
+        self.trust_states = {}
+        self.ending_at = None
         self.actions = {}
         self.missed = [0] * len(self.specs)
         stamp = sim_stamp(0, self.step_duration_s)
@@ -154,7 +169,8 @@ class WorldNode(TeamNode):
             pose.pose.orientation.w = 1.0
             pub.publish(pose)
         if snapshot.done:
-            self._end_episode()
+            self.ending_at = time.monotonic() + self.trust_timeout_s
+            self._note_trust()
             return
         now = time.monotonic()
         self.deadline = now + self.action_timeout_s
@@ -169,7 +185,41 @@ class WorldNode(TeamNode):
                                            convert.outcomes_from_msg(msg), [o.agent_id for o in msg.outcomes]))
         return msg
 
+    def _on_trust(self, msg: TrustState) -> None:
+        world = self.world
+        if world is None or msg.run != self.run:
+            return
+        noted = world.trust_noted_through
+        if msg.step > (-1 if noted is None else noted) and msg.step <= world.step:
+            self.trust_states[msg.step] = msg
+            self._note_trust()
+
+    def _note_trust(self) -> None:
+        """Note the trust that has come, in step order; end the episode once the
+        last step's is in."""
+        world = self.world
+        n = len(self.specs)
+        while True:
+            noted = world.trust_noted_through
+            step = 0 if noted is None else noted + 1
+            msg = self.trust_states.pop(step, None)
+            if msg is None:
+                break
+            overall = [0.5] * n
+            for e in msg.estimates:
+                if e.agent < n:
+                    overall[e.agent] = e.trust
+            world.note_trust(step, convert.trust_table_from_msg(msg, n), overall)
+        if self.ending_at is not None and world.trust_noted_through == world.step:
+            self._end_episode()
+
     def _end_episode(self) -> None:
+        self.ending_at = None
+        self.trust_states = {}
+        if self.world.trust_noted_through != self.world.step:
+            self.get_logger().warning(
+                f"run {self.run}: no trust for the last step {self.world.step} after {self.trust_timeout_s:g} s; "
+                f"calibration metrics are of step {self.world.trust_noted_through}")
         metrics = self.world.metrics()
         row = {"model": self.cfg["trust"]["model"], "team": self.cfg["team"]["name"],
                "terrain": self.cfg["terrain"]["name"], "run": self.run, "seed": self.seed, **metrics}
@@ -216,7 +266,7 @@ class WorldNode(TeamNode):
 
     def _maybe_apply(self, timed_out: bool = False) -> None:
         world = self.world
-        if world is None:
+        if world is None or self.ending_at is not None:
             return
         active = [i for i in range(len(self.specs)) if not world.lost[i]]
         if not timed_out and any(i not in self.actions for i in active):
@@ -253,7 +303,10 @@ class WorldNode(TeamNode):
                 self.finish(3)
             return
         now = time.monotonic()
-        if now >= self.deadline:
+        if self.ending_at is not None:
+            if now >= self.ending_at:
+                self._end_episode()
+        elif now >= self.deadline:
             self._maybe_apply(timed_out=True)
         elif now >= self.next_step_at:
             self._maybe_apply()

@@ -9,6 +9,7 @@ import pytest
 from mhmr_common.config import load_config
 from mhmr_common.protocol import ActionKind, AgentAction, Event, Poi
 from mhmr_world.core import METRIC_NAMES, EpisodeCounters, World
+from mhmr_world.core.calibration import CALIBRATION_METRIC_NAMES
 
 MOVE, PERFORM, WAIT = ActionKind.MOVE, ActionKind.PERFORM, ActionKind.WAIT
 
@@ -93,7 +94,9 @@ def test_every_metric_of_the_scripted_episode():
 
 def test_metrics_before_any_step():
     m = _world().metrics()
-    nan = {"mean_completion_time_s", "std_completion_time_s", "success_rate_complex", "distance_per_task_m"}
+    # no trust was noted: every calibration metric is NaN too
+    nan = {"mean_completion_time_s", "std_completion_time_s", "success_rate_complex", "distance_per_task_m",
+           *CALIBRATION_METRIC_NAMES}
     for name in nan:
         assert math.isnan(m[name]), name
     zeros = {k: 0.0 for k in METRIC_NAMES if k not in nan | {"success_rate_simple", "success_rate_medium"}}

@@ -172,3 +172,26 @@ def test_ect_cross_learning_skips_lost_agents():
     core = make_core("ect", humans=1, robots=2)
     core.observe([outcome(1, 0.95, 1, 1, x=0, y=0)], snapshot([(0, 0), (0, 0), (0, 0)], lost=(2,)))
     assert core.model.belief[:, 1].tolist() == pytest.approx([0.5155, 0.81, 0.6], abs=TOL)
+
+
+def test_ect_reward_signal_takes_the_outcome_as_p():
+    # UAV hazard, complexity 2: E = .8 * 1.1 = .88. The world's P is .55 (a success);
+    # as a reward P is 1, so D = 1 - .88 = .12 for competence and reliability alike
+    quality = make_model("ect", 1, 1, W)
+    reward = make_model("ect", 1, 1, {**W, "performance_signal": "reward"})
+    for m in (quality, reward):
+        m.observe(outcome(1, 0.55, attribute=1, complexity=2), [0])
+    comp_q = 0.7 + 0.05 * math.tanh(2 * (0.55 - 0.88))
+    comp_r = 0.7 + 0.05 * math.tanh(2 * 0.12)
+    assert quality.facet[1, 1, 0] == pytest.approx(comp_q, abs=TOL)
+    assert reward.facet[1, 1].tolist() == pytest.approx([comp_r, comp_r, comp_r], abs=TOL)
+    assert reward.history[1][1] == [1.0]
+    # a failure at P = .45 is a reward of 0: D = -.88, and the window holds 0
+    reward.observe(outcome(1, 0.45, attribute=1, complexity=2), [0])
+    assert reward.history[1][1] == [1.0, 0.0]
+
+
+def test_ect_performance_signal_is_validated():
+    from mhmr_common.config import ConfigError
+    with pytest.raises(ConfigError, match=r"models.ect.performance_signal must be one of quality, reward \(got 'score'\)"):
+        make_model("ect", 1, 1, {"performance_signal": "score"})

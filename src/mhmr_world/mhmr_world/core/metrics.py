@@ -15,6 +15,7 @@ Definitions (also in docs/metrics.md):
 - total_distance_m, distance_per_task_m (total distance / completed; NaN if none).
 - collisions: entries of same-layer pairs into the collision radius; collisions_per_step.
 - steps: steps used; trust_overrides: PERFORMs refused by should_attempt_task.
+- the trust calibration metrics of ``calibration`` (trust against the truth).
 """
 from __future__ import annotations
 
@@ -23,11 +24,16 @@ from dataclasses import dataclass, field
 
 from mhmr_common.protocol import Event, Poi
 
-METRIC_NAMES: tuple[str, ...] = (
+from .calibration import CALIBRATION_METRIC_NAMES
+
+#: What EpisodeCounters counts, in the order of per_run.csv.
+COUNTER_METRIC_NAMES: tuple[str, ...] = (
     "success_rate", "mean_completion_time_s", "std_completion_time_s", "success_rate_simple",
     "success_rate_medium", "success_rate_complex", "error_rate", "agent_utilization", "allocation_efficiency",
     "throughput", "total_distance_m", "distance_per_task_m", "collisions", "collisions_per_step", "steps",
     "trust_overrides", "tasks_completed", "attempts", "failed_attempts")
+#: Every metric of an episode (EpisodeMetrics, per_run.csv), in order.
+METRIC_NAMES: tuple[str, ...] = COUNTER_METRIC_NAMES + CALIBRATION_METRIC_NAMES
 
 _BUSY_EVENTS = frozenset({Event.MOVED, Event.PERFORMING, Event.SUCCEEDED, Event.FAILED})
 
@@ -85,5 +91,5 @@ class EpisodeCounters:
             "attempts": float(self.attempts),
             "failed_attempts": float(self.failed_attempts),
         }
-        assert tuple(out) == METRIC_NAMES
+        assert tuple(out) == COUNTER_METRIC_NAMES
         return {k: float(v) for k, v in out.items()}

@@ -17,6 +17,7 @@ from mhmr_common.config import ConfigError, skill_learning_enabled
 from mhmr_common.protocol import ATTRIBUTES, ActionKind, AgentAction, AgentState, Event, Poi, TaskOutcome, WorldSnapshot
 from mhmr_common.team import base_skills, build_team, task_difficulty
 
+from .calibration import TrustCalibration
 from .metrics import EpisodeCounters
 from .terrain import GridPlanner, cell_of, make_obstacles
 
@@ -78,6 +79,7 @@ class World:
         self.last_event_poi = [-1] * n
         self.distance = np.zeros(n)
         self.counters = EpisodeCounters(n_agents=n, pois=self.pois)
+        self.calibration = TrustCalibration(n, len(ATTRIBUTES))
         self._overlapping: set[tuple[int, int]] = set()
         self._assigned_step = np.zeros(n, dtype=int)
         self.trajectory: list[np.ndarray] = [self.pos.copy()]
@@ -151,8 +153,23 @@ class World:
         return WorldSnapshot(self.run, self.step, self.cfg["terrain"]["name"], tuple(self.pois), tuple(agents),
                              self.done)
 
+    def note_trust(self, step: int, table: np.ndarray, overall: np.ndarray) -> None:
+        """The team's pooled trust as of ``step`` (outcomes of step - 1 folded
+        in), for the calibration metrics; every step from 0 to the last, in order."""
+        self.calibration.note(step, table, overall)
+
+    @property
+    def trust_noted_through(self) -> int | None:
+        """The last step whose trust was noted (None before any)."""
+        return self.calibration.last_step
+
     def metrics(self) -> dict[str, float]:
-        return self.counters.metrics(self.step)
+        calibration, _ = self.calibration.metrics(self.skills)
+        return {**self.counters.metrics(self.step), **calibration}
+
+    def metric_notes(self) -> dict[str, str]:
+        """Why a metric is NaN, for the metrics that say (e.g. a constant trust)."""
+        return self.calibration.metrics(self.skills)[1]
 
     # ------------------------------------------------------------------ faults
     def mark_lost(self, agent: int) -> None:
@@ -212,6 +229,7 @@ class World:
             self.last_event_poi[i] = event_poi
             self.counters.count_event(event)
         self._count_collisions()
+        self.calibration.record(k, outcomes)
         self.step += 1
         self.trajectory.append(self.pos.copy())
         return tuple(outcomes)

@@ -23,6 +23,11 @@ For an outcome with performance P on a task of attribute j and complexity c:
 with D_comp = P - E (performance against expectation), D_rel = 1[success] - E
 (did it deliver at all) and D_ada = P - E applied only when the task's attribute
 differs from the agent's previous attempt (adapting to a switch).
+
+The paper calls P "a performance outcome (reward) in [0, 1]", which reads two
+ways; ``performance_signal`` picks one: ``quality`` (the default) takes the
+world's performance quality P, ``reward`` the task's outcome as a reward,
+1 for a success and 0 for a failure. P feeds D and the window alike.
 """
 from __future__ import annotations
 
@@ -35,7 +40,7 @@ from mhmr_common.config import ConfigError
 from mhmr_common.protocol import AttemptDecision, TaskOutcome, WorldSnapshot
 
 from .base import PooledView, TaskInfo, TrustModel
-from .params import Number
+from .params import Choice, Number
 
 FACETS: tuple[str, ...] = ("competence", "reliability", "adaptability")
 PROB = Number(0.0, 1.0)
@@ -55,6 +60,7 @@ class ECT(TrustModel):
         "std_ref": Number(0.0, lo_open=True),
         "threshold_base": PROB, "threshold_per_complexity": Number(-1.0, 1.0),
         "better_margin": NONNEG, "horizon_s": Number(0.0, lo_open=True), "switch_cost": PROB,
+        "performance_signal": Choice(("quality", "reward")),
     }
 
     def __init__(self, params, team):
@@ -65,6 +71,7 @@ class ECT(TrustModel):
             raise ConfigError(f"config: models.ect.w_competence + w_reliability + w_adaptability must be 1 "
                               f"(got {sum(weights):g})")
         self.weights = np.array(weights, dtype=float)
+        self.reward_signal = p["performance_signal"] == "reward"
         n = len(team.agents)
         self.facet = np.full((n, 3, len(FACETS)), float(p["initial_facet"]))   # [agent, attribute, facet]
         self.belief = np.array(team.base_skills, dtype=float).reshape(n, 3)
@@ -123,7 +130,7 @@ class ECT(TrustModel):
         previous = self.last_attribute[a]
         self.last_attribute[a] = j
         if observers:
-            perf = float(outcome.performance)
+            perf = (1.0 if outcome.success else 0.0) if self.reward_signal else float(outcome.performance)
             e = self.expectation(a, j, c)
             hist = self.history[a][j]
             hist.append(perf)

@@ -1,6 +1,6 @@
 """Declared model parameters and their one-line validation errors.
 
-Each model lists its parameters as ``PARAMS = {name: Number(...)}``; the
+Each model lists its parameters as ``PARAMS = {name: Number(...) | Choice(...)}``; the
 registry (``models.create_model``) checks a config section against it, so a
 bad value reads e.g. ``config: models.ect.alpha_base must be a number in
 [0, 1] (got 2)``.
@@ -48,7 +48,20 @@ class Number:
         return True
 
 
-def check_params(model: str, params: Any, spec: dict[str, Number]) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Choice:
+    """One of a fixed set of strings (e.g. ECT's ``performance_signal``)."""
+
+    choices: tuple[str, ...]
+
+    def describe(self) -> str:
+        return "one of " + ", ".join(self.choices)
+
+    def ok(self, value: Any) -> bool:
+        return isinstance(value, str) and value in self.choices
+
+
+def check_params(model: str, params: Any, spec: dict[str, Number | Choice]) -> dict[str, Any]:
     """Return ``params`` as a plain dict, or raise ConfigError naming the first problem."""
     where = f"models.{model}"
     if params is None:
