@@ -97,7 +97,8 @@ def test_sweep_writes_every_output(sweep_dir):
         assert (sweep_dir / name).stat().st_size > 0, name
     figures = sorted(p.name for p in (sweep_dir / "figures").glob("*.png"))
     assert figures == ["completion_time.png", "success_rate.png", "trajectories_ect_2h2r_run0.png",
-                       "trust_ect_2h2r_run0.png"]
+                       "trust_calibration_error.png", "trust_dynamics_2h2r_run0.png", "trust_ect_2h2r_run0.png",
+                       "trust_skill_rank_corr.png"]
     for png in (sweep_dir / "figures").glob("*.png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # no temporary files left behind

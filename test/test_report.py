@@ -60,6 +60,10 @@ def test_report_is_self_contained(sweep_dir, report):
     pngs = sorted((sweep_dir / "figures").glob("*.png"))
     for model in MODELS:
         assert (sweep_dir / "figures" / f"trust_{model}_{TEAM}_run0.png") in pngs
+    # trust dynamics: every model side by side on run 0, and the calibration metrics as a table
+    assert (sweep_dir / "figures" / f"trust_dynamics_{TEAM}_run0.png") in pngs
+    assert f"Trust over time, every model on the same episode: team {TEAM}, run 0" in page
+    assert f"Trust against the truth ({TEAM})" in page and "trust_skill_rank_corr" in page
     uris = re.findall(r'<img src="(data:image/png;base64,[A-Za-z0-9+/=]+)"', page)
     assert len(uris) == len(pngs)
     for uri in uris:

@@ -175,17 +175,21 @@ def write_sweep_outputs(rows: list[dict], models: list[str], teams: list[str], r
 
 def write_figures(rows: list[dict], summary: list[dict], models: list[str], teams: list[str], seed: int,
                   out: Path, overrides: dict | None) -> list[Path]:
-    """Success rate and completion time with CI bars, and for one traced run
-    (run 0 of the most elaborate model on the largest team) trust over time and
-    the trajectory map. The traced run is re-run: episodes are deterministic."""
+    """Success rate, completion time and trust calibration with CI bars; for
+    every team, trust over run 0 of every model side by side; and for run 0 of
+    the most elaborate model on the largest team its trust (with facets) and
+    the trajectory map. Traced runs are re-run: episodes are deterministic."""
     from . import plots
     from .episode import run_episode
+    from .trust_dynamics import write_calibration_bars, write_trust_dynamics
 
     fig_dir = out / "figures"
     paths = [plots.plot_metric_bars(summary, "success_rate", fig_dir / "success_rate.png",
                                     title="Task success rate (mean, 95% CI)"),
              plots.plot_metric_bars(summary, "mean_completion_time_s", fig_dir / "completion_time.png",
                                     title="Average completion time (mean, 95% CI)")]
+    paths += write_calibration_bars(out, summary)
+    paths += write_trust_dynamics(out, lambda t, m: load_config(t, m, overrides), models, teams, seed)
     model = "ect" if "ect" in models else models[-1]
     team = teams[-1]
     cfg = load_config(team, model, overrides)

@@ -121,6 +121,48 @@ def plot_trust_over_time(trust_trace: np.ndarray, agent_names: Sequence[str], pa
     return _save(figure, path)
 
 
+def plot_trust_dynamics(traces: Sequence[tuple[str, np.ndarray]], agent_names: Sequence[str], path: str | Path,
+                        title: str | None = None, columns: int = 2) -> Path:
+    """One panel per model, side by side: pooled task-independent trust per
+    agent over the same episode (same run, same world), ``(steps, n_agents)``
+    per model. The y axis is shared, so flat and moving trust read at a glance."""
+    if not traces:
+        raise ValueError("plot_trust_dynamics: no model to plot")
+    for model, values in traces:
+        values = np.asarray(values)
+        if values.ndim != 2 or values.shape[1] != len(agent_names):
+            raise ValueError(f"plot_trust_dynamics: trust of '{model}' must have shape (steps, {len(agent_names)}) "
+                             f"(got {values.shape})")
+    columns = max(1, min(columns, len(traces)))
+    rows = math.ceil(len(traces) / columns)
+    width, height = TRUST_PANEL_SIZE
+    figure = _new_figure((width * columns * 0.75, height * rows))
+    grid = figure.subplots(rows, columns, sharey=True, squeeze=False)
+    for k, axes in enumerate(grid.ravel()):
+        if k >= len(traces):
+            axes.set_visible(False)
+            continue
+        model, values = traces[k]
+        values = np.asarray(values, dtype=float)
+        steps = np.arange(values.shape[0])
+        for i, agent in enumerate(agent_names):
+            colour, style = _style(i)
+            axes.plot(steps, values[:, i], color=colour, linestyle=style, linewidth=1.0, label=agent)
+        change = float(np.mean(values[-1] - values[0])) if len(values) else math.nan
+        axes.set_title(f"{model} (mean change {change:+.3f})", fontsize="medium")
+        axes.set_ylim(-0.02, 1.02)
+        axes.grid(alpha=0.3)
+        if k % columns == 0:
+            axes.set_ylabel("pooled trust [0, 1]")
+        if k >= len(traces) - columns:
+            axes.set_xlabel("step")
+    handles, labels = grid[0, 0].get_legend_handles_labels()
+    figure.legend(handles, labels, fontsize="x-small", loc="outside right center", title="agent",
+                  ncols=max(1, math.ceil(len(agent_names) / 12)))
+    figure.suptitle(title or "Pooled trust over the same episode, every model")
+    return _save(figure, path)
+
+
 def plot_trajectories(trajectories: np.ndarray, agent_specs: Sequence[AgentSpec], pois: Sequence[Poi],
                       obstacles: np.ndarray | None, map_size_m: float, path: str | Path,
                       title: str | None = None) -> Path:

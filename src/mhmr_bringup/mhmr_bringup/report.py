@@ -75,14 +75,18 @@ def episode_config(sweep: dict, team: str, model: str) -> dict:
 
 def write_trust_figures(out: Path, sweep: dict | None = None, team: str | None = None) -> list[Path]:
     """Trust over time of run 0 of every model of the sweep on ``team`` (default:
-    the first team), into ``out/figures/trust_<model>_<team>_run0.png``."""
+    the first team), into ``out/figures/trust_<model>_<team>_run0.png``, and
+    every model side by side on run 0 of every team
+    (``out/figures/trust_dynamics_<team>_run0.png``)."""
     from . import plots
     from .episode import run_episode
+    from .trust_dynamics import write_trust_dynamics
 
     sweep = sweep or sweep_config(out)
     info = sweep["sweep"]
+    paths = write_trust_dynamics(out, lambda t, m: episode_config(sweep, t, m), info["models"], info["teams"],
+                                 int(info["seed"]))
     team = team or info["teams"][0]
-    paths = []
     for model in info["models"]:
         path = out / "figures" / f"trust_{model}_{team}_run0.png"
         cfg = episode_config(sweep, team, model)
@@ -97,12 +101,16 @@ def write_trust_figures(out: Path, sweep: dict | None = None, team: str | None =
 
 def _figure_order(path: Path) -> tuple[int, str]:
     name = path.stem
-    rank = 0 if not name.startswith(("trust_", "trajectories_")) else 1 if name.startswith("trust_") else 2
-    return rank, name
+    ranks = (("trust_calibration", 1), ("trust_skill", 1), ("trust_dynamics_", 2), ("trust_", 3),
+             ("trajectories_", 4))
+    return next((rank for prefix, rank in ranks if name.startswith(prefix)), 0), name
 
 
 def _caption(path: Path) -> str:
     name = path.stem
+    dynamics = re.match(r"^trust_dynamics_(.+)_run(\d+)$", name)
+    if dynamics:
+        return f"Trust over time, every model on the same episode: team {dynamics.group(1)}, run {dynamics.group(2)}"
     match = re.match(r"^(trust|trajectories)_(.+)_([^_]+)_run(\d+)$", name)
     if match:
         what = "Trust over time" if match.group(1) == "trust" else "Agent trajectories"

@@ -23,6 +23,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 from scipy import stats as sps
 
+from mhmr_world.core.calibration import CALIBRATION_METRIC_NAMES
 from mhmr_world.core.metrics import METRIC_NAMES as WORLD_METRIC_NAMES
 
 #: Columns of per_run.csv after ID_COLUMNS, in order (docs/metrics.md): the
@@ -38,6 +39,8 @@ METRIC_UNITS: dict[str, str] = {
     "throughput": "tasks/step", "total_distance_m": "m", "distance_per_task_m": "m/task",
     "collisions": "count", "collisions_per_step": "1/step", "steps": "steps", "trust_overrides": "count",
     "tasks_completed": "count", "attempts": "count", "failed_attempts": "count",
+    "trust_calibration_error": "abs. difference", "trust_skill_rank_corr": "Spearman rho",
+    "trust_rise_fraction": "fraction", "trust_change": "trust", "trust_updates": "count",
 }
 
 #: Metrics shown in the Markdown summary (the paper's table plus a few).
@@ -45,6 +48,9 @@ KEY_METRICS: tuple[str, ...] = (
     "success_rate", "mean_completion_time_s", "error_rate", "agent_utilization",
     "allocation_efficiency", "throughput", "distance_per_task_m", "collisions", "trust_overrides",
 )
+
+#: Trust against the truth (docs/metrics.md), a table of their own in the summary.
+CALIBRATION_METRICS: tuple[str, ...] = CALIBRATION_METRIC_NAMES
 
 STAT_NAMES: tuple[str, ...] = ("n", "mean", "std", "ci_half", "ci_low", "ci_high")
 COMPARISON_NAMES: tuple[str, ...] = ("p_welch", "p_mannwhitney", "cohens_d", "cliffs_delta")
@@ -316,16 +322,36 @@ def significance_marker(p: float) -> str:
     return "**" if p < 0.01 else "*" if p < 0.05 else ""
 
 
+def _mean_table(rows: list[dict], metrics: Sequence[str]) -> list[str]:
+    """Markdown rows: per model, mean ± CI half-width of each metric, with significance markers."""
+    header = ["model", "runs"] + [f"{m} ({METRIC_UNITS.get(m, '')})" if METRIC_UNITS.get(m) else m for m in metrics]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * 2 + ["---:"] * len(metrics)) + "|"]
+    for row in rows:
+        cells = [f"`{row['model']}`", str(row.get("n_runs", ""))]
+        for m in metrics:
+            mean, half = row.get(f"{m}_mean", NAN), row.get(f"{m}_ci_half", NAN)
+            cell = format_number(mean)
+            if not math.isnan(half):
+                cell += f" ± {format_number(half)}"
+            cell += significance_marker(row.get(f"{m}_p_welch", NAN))
+            cells.append(cell)
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def write_summary_markdown(summary: list[dict], path: str | Path, metrics: Sequence[str] = KEY_METRICS,
-                           baseline: str | None = None, confidence: float | None = None) -> Path:
+                           baseline: str | None = None, confidence: float | None = None,
+                           calibration: Sequence[str] = CALIBRATION_METRICS) -> Path:
     """Per team: a table of mean ± CI half-width (marked * p<0.05, ** p<0.01 vs
-    the baseline, Welch), then a table of p-values and effect sizes.
+    the baseline, Welch), then a table of p-values and effect sizes, then the
+    trust calibration metrics (``calibration``; those the summary has).
 
     ``baseline`` and ``confidence`` default to what ``summarize`` recorded."""
     path = Path(path)
     first = summary[0] if summary else {}
     baseline = baseline if baseline is not None else first.get("baseline", "notrust")
     confidence = confidence if confidence is not None else first.get("confidence", 0.95)
+    calibration = [m for m in calibration if f"{m}_mean" in first]
     level = f"{confidence * 100:g}%"
     lines = ["# Sweep summary", "",
              f"Values are mean ± {level} CI half-width (Student t) over runs. "
@@ -335,19 +361,7 @@ def write_summary_markdown(summary: list[dict], path: str | Path, metrics: Seque
         rows = [row for row in summary if row["team"] == team]
         terrain = rows[0].get("terrain", "")
         lines += [f"## Team {team}" + (f" ({terrain})" if terrain else ""), ""]
-        header = ["model", "runs"] + [f"{m} ({METRIC_UNITS.get(m, '')})" if METRIC_UNITS.get(m) else m for m in metrics]
-        lines += ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * 2 + ["---:"] * len(metrics)) + "|"]
-        for row in rows:
-            cells = [f"`{row['model']}`", str(row.get("n_runs", ""))]
-            for m in metrics:
-                mean, half = row.get(f"{m}_mean", NAN), row.get(f"{m}_ci_half", NAN)
-                cell = format_number(mean)
-                if not math.isnan(half):
-                    cell += f" ± {format_number(half)}"
-                cell += significance_marker(row.get(f"{m}_p_welch", NAN))
-                cells.append(cell)
-            lines.append("| " + " | ".join(cells) + " |")
-        lines.append("")
+        lines += _mean_table(rows, metrics)
         compared = [row for row in rows if row["model"] != baseline]
         if compared and any(not math.isnan(row.get(f"{m}_p_welch", NAN))
                             or not math.isnan(row.get(f"{m}_cliffs_delta", NAN))
@@ -362,6 +376,9 @@ def write_summary_markdown(summary: list[dict], path: str | Path, metrics: Seque
                                  f"{format_number(row.get(f'{m}_cohens_d', NAN))} | "
                                  f"{format_number(row.get(f'{m}_cliffs_delta', NAN))} |")
             lines.append("")
+        if calibration:
+            lines += [f"Trust against the truth ({team}); nan: undefined, e.g. a constant trust:", ""]
+            lines += _mean_table(rows, calibration)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines), encoding="utf-8")
     return path

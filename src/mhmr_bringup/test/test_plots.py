@@ -57,3 +57,17 @@ def test_trajectories(tmp_path):
     assert read_back(path).shape[:2] == expected_shape(*plots.TRAJECTORY_FIGSIZE)
     no_obstacles = plots.plot_trajectories(trajectories, specs, pois, None, 100.0, tmp_path / "free.png")
     read_back(no_obstacles)
+
+
+def test_trust_dynamics_one_panel_per_model(tmp_path):
+    names = ["human_1", "human_2", "uav_1", "ugv_1"]
+    traces = [(m, np.full((30 + 5 * k, 4), 0.5) + 0.01 * k) for k, m in enumerate(("notrust", "monir", "ect"))]
+    path = plots.plot_trust_dynamics(traces, names, tmp_path / "dynamics.png")
+    width, height = plots.TRUST_PANEL_SIZE
+    assert read_back(path).shape[:2] == expected_shape(width * 2 * 0.75, height * 2)   # 3 models: 2 x 2 grid
+
+
+def test_trust_dynamics_names_a_trace_of_the_wrong_shape(tmp_path):
+    import pytest
+    with pytest.raises(ValueError, match=r"trust of 'ect' must have shape \(steps, 2\) \(got \(10, 3\)\)"):
+        plots.plot_trust_dynamics([("ect", np.zeros((10, 3)))], ["a", "b"], tmp_path / "x.png")

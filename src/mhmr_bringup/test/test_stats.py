@@ -20,7 +20,8 @@ def test_metric_names_in_the_agreed_order():
         "success_rate", "mean_completion_time_s", "std_completion_time_s", "success_rate_simple",
         "success_rate_medium", "success_rate_complex", "error_rate", "agent_utilization",
         "allocation_efficiency", "throughput", "total_distance_m", "distance_per_task_m", "collisions",
-        "collisions_per_step", "steps", "trust_overrides", "tasks_completed", "attempts", "failed_attempts")
+        "collisions_per_step", "steps", "trust_overrides", "tasks_completed", "attempts", "failed_attempts",
+        "trust_calibration_error", "trust_skill_rank_corr", "trust_rise_fraction", "trust_change", "trust_updates")
     assert ID_COLUMNS == ("model", "team", "terrain", "run", "seed")
 
 
