@@ -2,6 +2,7 @@
 
     python -m mhmr_bringup.ect_drivers                        # after `source scripts/env.sh`
     python -m mhmr_bringup.ect_drivers --runs 50 --signal reward --json
+    python -m mhmr_bringup.ect_drivers --compare results/quality results/reward
 
 Runs ECT episodes in-process (the batch engine's cores, unchanged) and, for
 every directly observed outcome, records what ECT's update saw (SPEC 6.7):
@@ -13,6 +14,10 @@ reason (trust below the threshold, a better agent, the switching cost) and
 the mean pooled trust at the end of each episode (it starts at
 ``initial_facet``, 0.7). Nothing is tuned: this only makes the model's
 behaviour visible (docs/trust_models.md, "What drives ECT").
+
+``--compare A B`` reads two sweep folders, e.g. the paper's sweep under each
+reading of the signal, and prints ECT's metrics under both, per team, with
+paired tests: run r of both used the same world (common random numbers).
 """
 from __future__ import annotations
 
@@ -21,6 +26,8 @@ import json
 import sys
 from collections import Counter
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from mhmr_common.config import ConfigError, available, load_config
 
@@ -40,6 +47,7 @@ class Drivers:
     competence_confirmed: int = 0
     reliability_confirmed: int = 0
     refusals: Counter = field(default_factory=Counter)
+    refusals_by_complexity: Counter = field(default_factory=Counter)   # (reason, complexity) -> count
     overrides: int = 0                  # the world's trust_overrides, summed
     final_trust: list[float] = field(default_factory=list)
 
@@ -50,7 +58,8 @@ class Drivers:
                 "competence_confirmed": share(self.competence_confirmed),
                 "reliability_confirmed": share(self.reliability_confirmed),
                 "mean_final_trust": mean_final, "trust_overrides": self.overrides,
-                **{f"refused_{r}": self.refusals[r] for r in REASONS}}
+                **{f"refused_{r}": self.refusals[r] for r in REASONS},
+                **{f"refused_{r}_c{c}": self.refusals_by_complexity[r, c] for r in REASONS for c in (1, 2, 3)}}
 
 
 def measure_episode(cfg: dict, seed: int, run: int, into: Drivers) -> None:
@@ -71,10 +80,11 @@ def measure_episode(cfg: dict, seed: int, run: int, into: Drivers) -> None:
             into.reliability_confirmed += (1.0 if outcome.success else 0.0) > e
         fold_in(outcome, observers)
 
-    def should_attempt(*args):
-        decision = answer(*args)
+    def should_attempt(agent, poi_id, step, snapshot):
+        decision = answer(agent, poi_id, step, snapshot)
         if not decision.attempt:
             into.refusals[decision.reason] += 1
+            into.refusals_by_complexity[decision.reason, snapshot.pois[poi_id].complexity] += 1
         return decision
 
     model.observe, trust.should_attempt = observe, should_attempt   # this episode's objects only
@@ -108,6 +118,64 @@ def markdown(rows: list[dict]) -> str:
                      f"{r['competence_confirmed']:.0%} | {r['reliability_confirmed']:.0%} | "
                      f"{r['mean_final_trust']:.3f} | {r['refused_trust_below_threshold']} | "
                      f"{r['refused_better_agent_available']} | {r['refused_switching_cost_too_high']} |")
+    return "\n".join(lines)
+
+
+#: what --compare shows: the outcome, the refusals, and what trust did
+COMPARED = ("success_rate", "mean_completion_time_s", "error_rate", "trust_overrides", "trust_calibration_error",
+            "trust_skill_rank_corr", "trust_rise_fraction", "trust_change")
+
+
+def compare_sweeps(a_dir: str, b_dir: str, model: str = "ect", metrics: tuple[str, ...] = COMPARED) -> str:
+    """Markdown: ``model``'s metrics in sweep A and sweep B per team (mean ±
+    CI half-width), B - A, and paired p-values (t test, Wilcoxon) over the runs
+    both have."""
+    from pathlib import Path
+
+    from scipy import stats as sps
+
+    from . import stats
+
+    def cells(folder: str) -> dict:
+        path = Path(folder) / "per_run.csv"
+        if not path.is_file():
+            raise ConfigError(f"--compare: {folder} has no per_run.csv (run `mhmr sweep --out {folder}` first)")
+        rows = [r for r in stats.read_per_run_csv(path) if r["model"] == model]
+        if not rows:
+            raise ConfigError(f"--compare: {path} has no row of model {model!r}")
+        return {(r["team"], int(r["run"])): r for r in rows}
+
+    a, b = cells(a_dir), cells(b_dir)
+    lines = [f"| team | metric | {Path(a_dir).name} | {Path(b_dir).name} | difference | paired t p | Wilcoxon p |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for team in dict.fromkeys(t for t, _ in a):
+        runs = sorted(r for t, r in a if t == team and (t, r) in b)
+        for m in metrics:
+            pairs = np.array([(float(a[team, r][m]), float(b[team, r][m])) for r in runs], dtype=float)
+            pairs = pairs[~np.isnan(pairs).any(axis=1)]
+            if len(pairs) == 0:
+                lines.append(f"| {team} | {m} | – | – | – | – | – |")
+                continue
+            da, db = stats.describe(pairs[:, 0]), stats.describe(pairs[:, 1])
+            diff = pairs[:, 1] - pairs[:, 0]
+            t_p = w_p = float("nan")
+            if len(pairs) >= 2 and np.ptp(diff) > 0:
+                t_p = float(sps.ttest_rel(pairs[:, 1], pairs[:, 0]).pvalue)
+            if np.any(diff != 0):
+                w_p = float(sps.wilcoxon(diff).pvalue)
+            fmt = lambda d: f"{stats.format_number(d['mean'])} ± {stats.format_number(d['ci_half'])}"  # noqa: E731
+            lines.append(f"| {team} | {m} | {fmt(da)} | {fmt(db)} | {stats.format_number(float(diff.mean()))} | "
+                         f"{stats.format_p(t_p)} | {stats.format_p(w_p)} |")
+    return "\n".join(lines)
+
+
+def markdown_by_complexity(rows: list[dict]) -> str:
+    """Refusals per reason split by the task's complexity (1 simple, 2 medium, 3 complex)."""
+    lines = ["| team | signal | " + " | ".join(f"{r} c={c}" for r in REASONS for c in (1, 2, 3)) + " |",
+             "|---|---|" + "---:|" * (3 * len(REASONS))]
+    for r in rows:
+        lines.append(f"| {r['team']} | {r['signal']} | "
+                     + " | ".join(str(r[f"refused_{x}_c{c}"]) for x in REASONS for c in (1, 2, 3)) + " |")
     return "\n".join(lines)
 
 
@@ -149,7 +217,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--signal", choices=SIGNALS + ("both",), default="quality",
                         help="models.ect.performance_signal to measure (default quality)")
     parser.add_argument("--json", action="store_true", help="one JSON object per team and signal")
+    parser.add_argument("--compare", nargs=2, metavar=("SWEEP_A", "SWEEP_B"),
+                        help="compare ECT's metrics in two sweep folders instead (paired by team and run)")
     args = parser.parse_args(argv)
+    if args.compare:
+        try:
+            print(compare_sweeps(*args.compare))
+        except ConfigError as exc:
+            print(f"ect_drivers: error: {exc}", file=sys.stderr)
+            return 2
+        return 0
     signals = SIGNALS if args.signal == "both" else (args.signal,)
     try:
         rows = [d.row() for s in signals for d in measure(args.teams, args.runs, args.seed, s, args.first_run)]
@@ -162,6 +239,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"ECT, seed {args.seed}, runs {args.first_run}..{args.first_run + args.runs - 1}, in-process")
         print(markdown(rows))
+        print()
+        print("Refusals by the task's complexity:")
+        print(markdown_by_complexity(rows))
     return 0
 
 

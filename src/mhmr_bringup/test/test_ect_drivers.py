@@ -34,3 +34,10 @@ def test_json_output_and_bad_input(capsys):
         ect_drivers.main(["--teams", "3h3r"])
     assert exc.value.code == 2
     assert "--teams must be a comma-separated list of" in capsys.readouterr().err
+
+
+def test_refusals_by_complexity_add_up():
+    (drivers,) = ect_drivers.measure(["5h5r"], runs=1, seed=0, signal="quality")
+    row = drivers.row()
+    for reason in ect_drivers.REASONS:
+        assert sum(row[f"refused_{reason}_c{c}"] for c in (1, 2, 3)) == row[f"refused_{reason}"]
