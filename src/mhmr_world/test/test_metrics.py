@@ -169,3 +169,38 @@ def test_completion_time_is_in_seconds_when_a_step_is_not_one_second():
     _step(w, (0, PERFORM, 0))
     # given at step 0 = sim time 0 s; ends with step 1 = sim time 2 steps * 2 s = 4 s -> 4 s
     assert w.metrics()["mean_completion_time_s"] == 4.0
+
+
+def test_calibration_of_the_scripted_episode():
+    """The world scores the trust it is handed against its own truth: the
+    scripted episode's outcomes (step 1: human_1 fails simple survivor P0,
+    human_2 succeeds medium survivor P1; step 3: human_1 succeeds P0)."""
+    import numpy as np
+    w = _world()
+    w.skills[0, 0], w.skills[1, 0] = 0.45, 0.8
+    table = np.full((2, 3, 3), 0.5)
+    w.note_trust(0, table, [0.5, 0.5])
+    _step(w, (0, MOVE, 0), (1, PERFORM, 1))
+    w.note_trust(1, table, [0.5, 0.5])                      # no outcome in step 0
+    _step(w, (0, PERFORM, 0), (1, PERFORM, 1))
+    table = table.copy()
+    table[0, 0, 0], table[1, 0, 1] = 0.4, 0.8               # h1 simple survivor down, h2 medium survivor up
+    w.note_trust(2, table, [0.45, 0.6])
+    w.pos[1] = (11.5, 10.0)
+    _step(w, (0, WAIT, 0), (1, WAIT, -1), refused=(0,))
+    w.note_trust(3, table, [0.45, 0.6])
+    w.skills[0, 0] = 0.6
+    _step(w, (0, PERFORM, 0), (1, MOVE, -1))
+    table = table.copy()
+    table[0, 0, 0] = 0.4                                    # h1's success left its trust where it was
+    w.note_trust(4, table, [0.45, 0.6])
+    m = w.metrics()
+    # tried: (h1, survivor) 2 attempts 1 success, rate .5, trust (.4 + .5 + .5) / 3;
+    #        (h2, survivor) 1 attempt 1 success, rate 1, trust (.5 + .8 + .5) / 3
+    assert m["trust_calibration_error"] == pytest.approx((2 * abs(1.4 / 3 - 0.5) + abs(1.8 / 3 - 1.0)) / 3)
+    assert m["trust_updates"] == 2.0 and m["trust_rise_fraction"] == 0.5
+    assert m["trust_change"] == pytest.approx((-0.05 + 0.1) / 2)
+    # final true skills: h1 (.6 .5 .6), h2 (.8 .5 .6) (jitter 0); trust: h1 (.4667 .5 .5), h2 (.6 .5 .5)
+    # ranks of trust (1, 3.5, 3.5, 6, 3.5, 3.5), of skill (4, 1.5, 4, 6, 1.5, 4), both of mean 3.5:
+    # sum dx dy = 5, sum dx^2 = 12.5, sum dy^2 = 15
+    assert m["trust_skill_rank_corr"] == pytest.approx(5 / math.sqrt(12.5 * 15))
