@@ -77,15 +77,20 @@ def write_trust_figures(out: Path, sweep: dict | None = None, team: str | None =
     """Trust over time of run 0 of every model of the sweep on ``team`` (default:
     the first team), into ``out/figures/trust_<model>_<team>_run0.png``, and
     every model side by side on run 0 of every team
-    (``out/figures/trust_dynamics_<team>_run0.png``)."""
-    from . import plots
+    (``out/figures/trust_dynamics_<team>_run0.png``), and the calibration bars
+    from ``per_run.csv``."""
+    from . import plots, stats
     from .episode import run_episode
-    from .trust_dynamics import write_trust_dynamics
+    from .trust_dynamics import write_calibration_bars, write_trust_dynamics
 
     sweep = sweep or sweep_config(out)
     info = sweep["sweep"]
     paths = write_trust_dynamics(out, lambda t, m: episode_config(sweep, t, m), info["models"], info["teams"],
                                  int(info["seed"]))
+    rows = stats.read_per_run_csv(out / "per_run.csv") if (out / "per_run.csv").is_file() else []
+    if rows and all(m in rows[0] for m in stats.CALIBRATION_METRICS):   # older sweeps have none
+        paths += write_calibration_bars(out, stats.summarize(rows, metrics=stats.CALIBRATION_METRICS,
+                                                             baseline=info.get("baseline") or "notrust"))
     team = team or info["teams"][0]
     for model in info["models"]:
         path = out / "figures" / f"trust_{model}_{team}_run0.png"

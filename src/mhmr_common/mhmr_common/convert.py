@@ -158,3 +158,12 @@ def trust_table_from_msg(m: TrustStateMsg, n_agents: int) -> np.ndarray:
         if e.agent < n_agents:
             table[e.agent] = np.asarray(e.pooled_by_task, dtype=float).reshape(3, 3)
     return table
+
+
+def overall_trust_from_msg(m: TrustStateMsg, n_agents: int) -> np.ndarray:
+    """The (n_agents,) task-independent pooled trust [agent]."""
+    overall = np.full(n_agents, 0.5)
+    for e in m.estimates:
+        if e.agent < n_agents:
+            overall[e.agent] = e.trust
+    return overall

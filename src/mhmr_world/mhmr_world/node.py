@@ -205,11 +205,7 @@ class WorldNode(TeamNode):
             msg = self.trust_states.pop(step, None)
             if msg is None:
                 break
-            overall = [0.5] * n
-            for e in msg.estimates:
-                if e.agent < n:
-                    overall[e.agent] = e.trust
-            world.note_trust(step, convert.trust_table_from_msg(msg, n), overall)
+            world.note_trust(step, convert.trust_table_from_msg(msg, n), convert.overall_trust_from_msg(msg, n))
         if self.ending_at is not None and world.trust_noted_through == world.step:
             self._end_episode()
 
