@@ -68,13 +68,12 @@ def measure_episode(cfg: dict, seed: int, run: int, into: Drivers) -> None:
 
     episode = Episode(cfg, seed, run)
     model, trust = episode.trust.model, episode.trust
-    reward = cfg["models"]["ect"]["performance_signal"] == "reward"
     fold_in, answer = model.observe, trust.should_attempt
 
     def observe(outcome, observers):
         if observers:        # ECT's update runs only for an outcome a human saw
             e = model.expectation(outcome.agent, outcome.attribute, outcome.complexity)
-            p = (1.0 if outcome.success else 0.0) if reward else float(outcome.performance)
+            p = model.performance(outcome)
             into.observed += 1
             into.competence_confirmed += p > e
             into.reliability_confirmed += (1.0 if outcome.success else 0.0) > e

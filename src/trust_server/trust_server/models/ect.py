@@ -84,6 +84,12 @@ class ECT(TrustModel):
         p = self.params
         return float(self.belief[agent, attribute]) * (p["expectation_base"] - p["expectation_per_complexity"] * (complexity - 1))
 
+    def performance(self, outcome: TaskOutcome) -> float:
+        """The P of an outcome, as ``performance_signal`` reads it."""
+        if self.reward_signal:
+            return 1.0 if outcome.success else 0.0
+        return float(outcome.performance)
+
     def trust_values(self) -> np.ndarray:
         """T per (agent, attribute)."""
         return self.facet @ self.weights
@@ -130,7 +136,7 @@ class ECT(TrustModel):
         previous = self.last_attribute[a]
         self.last_attribute[a] = j
         if observers:
-            perf = (1.0 if outcome.success else 0.0) if self.reward_signal else float(outcome.performance)
+            perf = self.performance(outcome)
             e = self.expectation(a, j, c)
             hist = self.history[a][j]
             hist.append(perf)
