@@ -7,7 +7,7 @@ the same lockstep order. Every message is built once, before the clock starts,
 from a real episode advanced 30 steps, so the sizes are the real ones. Per step:
 
 - world: ``/clock``, ``/world/task_outcomes``, ``/world/state``; waits for
-  every ``/<agent>/action`` of the step;
+  every ``/<agent>/action`` of the step, and reads ``/trust/state``;
 - trust server (``use_sim_time``): reads the state and the outcomes (on two
   subscriptions, history and volatile, like the real one) and publishes
   ``/trust/state``;
@@ -111,6 +111,8 @@ def _role(role: str, team: str, steps: int, agents: list[str], variant: str) -> 
         subs = [node.create_subscription(AgentAction, names.agent_topic(s.name, names.AGENT_ACTION),
                                          lambda m: got.setdefault(m.step, set()).add(m.agent), STEP_QOS)
                 for s in specs]
+        # the real world also reads every trust state, to score trust against the truth
+        node.create_subscription(TrustState, names.TRUST_STATE, lambda m: None, HISTORY_QOS)
         executor.add_node(node)
         while (any(s.get_publisher_count() < 1 for s in subs) or state_pub.get_subscription_count() < 2
                or clock.get_subscription_count() < (len(specs) + 2 if clock_on else 0)):
