@@ -21,5 +21,16 @@ setup(
         'console_scripts': [
             'trust_server_node = trust_server.node:main',
         ],
+        # The seven models of SPEC section 6, found the way plugins are
+        # (mhmr_common.plugins): one lookup path for all.
+        'mhmr.trust_models': [
+            'notrust = trust_server.models.notrust:NoTrust',
+            'monir = trust_server.models.monir:Monir',
+            'xu_dudek = trust_server.models.xu_dudek:XuDudek',
+            'guo_yang = trust_server.models.guo_yang:GuoYang',
+            'ali_et_al = trust_server.models.ali_et_al:AliEtAl',
+            'guo_et_al = trust_server.models.guo_et_al:GuoEtAl',
+            'ect = trust_server.models.ect:ECT',
+        ],
     },
 )

@@ -103,9 +103,12 @@ def check_episode_setup(cfg: dict, seed: int, run: int = 0) -> None:
     from trust_server.core import team_info
     from trust_server.models import create_model
 
+    from allocator.core import get_policy
+
     team = team_info(cfg, build_team(cfg))
     for name, params in cfg["models"].items():
         create_model(name, params, team)
+    get_policy(cfg["allocator"]["policy"])   # a plugin policy that does not import fails here
     World(cfg, seed, run)
 
 
@@ -117,7 +120,9 @@ def prepare_sweep(models: list[str], teams: list[str], overrides: dict | None, o
     base = {team: load_config(team, models[0], overrides) for team in teams}
     for team in teams:
         for model in models:
-            load_config(team, model, overrides)
+            cfg = load_config(team, model, overrides)
+            # a plugin's parameters are only resolved where it is named: keep them for config.yaml
+            base[team]["models"].setdefault(model, cfg["models"][model])
         check_episode_setup(base[team], base[team]["experiment"]["seed"] if seed is None else seed)
     check_output_dir(out)
     return base

@@ -1,4 +1,5 @@
-"""``mhmr``: run teams, sweep the paper's experiment, inspect a running team.
+"""``mhmr``: run teams, sweep the paper's experiment, inspect a running team,
+list the trust models and allocation policies (built-in and plugins).
 
 Every bad input ends in one line on stderr naming the option or field and what
 is allowed, with exit code 2 and no traceback; nothing already written is
@@ -13,10 +14,11 @@ import os
 import sys
 from pathlib import Path
 
-from mhmr_common.config import MODEL_NAMES, TEAMS_DIR, ConfigError, available
+from mhmr_common import plugins
+from mhmr_common.config import TEAMS_DIR, ConfigError, available
 from mhmr_common.ros_env import DISCOVERY_MODES
 
-from . import argtypes, viz_cli
+from . import argtypes, parts_cli, viz_cli
 from .orchestrator import TeamError, Terminated
 
 EXIT_FAILURE = 1
@@ -41,8 +43,9 @@ _MAX_RUNS = 100000    # as experiment.runs in the config schema
 
 
 def _model(text: str) -> str:
-    if text not in MODEL_NAMES:
-        raise argparse.ArgumentTypeError(f"unknown model {text!r} (allowed: {', '.join(MODEL_NAMES)})")
+    allowed = plugins.names(plugins.TRUST_MODELS)    # built-ins and plugins, nothing imported
+    if text not in allowed:
+        raise argparse.ArgumentTypeError(f"unknown model {text!r} (allowed: {', '.join(allowed)})")
     return text
 
 
@@ -109,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="ros mode: host (default) or subnet, as for run")
 
     viz_cli.add_parsers(sub)
+    parts_cli.add_parsers(sub)
     from . import ros_tools
     ros_tools.add_parsers(sub)
     return parser
@@ -144,11 +148,16 @@ def cmd_run(args) -> int:
         from .episode import run_episode
         rows = []
         q_tables = None
-        for run in range(args.first_run, args.first_run + args.runs):
-            result = run_episode(cfg, args.seed, run, q_tables=q_tables)
-            if cfg["agents"]["carry_q"]:
-                q_tables = result.q_tables
-            rows.append(result.row())
+        try:
+            for run in range(args.first_run, args.first_run + args.runs):
+                result = run_episode(cfg, args.seed, run, q_tables=q_tables)
+                if cfg["agents"]["carry_q"]:
+                    q_tables = result.q_tables
+                rows.append(result.row())
+        except ConfigError:   # e.g. a plugin's NaN trust in run k: runs before k are not lost
+            if rows:
+                _print_metrics(rows, args.json)
+            raise
         _print_metrics(rows, args.json)
         return 0
     from .orchestrator import run_team
@@ -191,7 +200,7 @@ def _inspect(args) -> int:
     return ros_tools.COMMANDS[args.command](args)
 
 
-COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}, **viz_cli.COMMANDS}
+COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}, **viz_cli.COMMANDS, **parts_cli.COMMANDS}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -203,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except TeamError as exc:
         print(f"mhmr: error: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+        return exc.exit_code
     except KeyboardInterrupt as exc:
         terminated = isinstance(exc, Terminated)
         print("mhmr: terminated" if terminated else "mhmr: interrupted", file=sys.stderr)

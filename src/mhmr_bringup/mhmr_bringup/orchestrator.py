@@ -49,10 +49,28 @@ class TeamError(RuntimeError):
     log. ``rows`` are the runs that finished before; ``log_tail`` the last lines
     of the failed process's log."""
 
-    def __init__(self, message: str, rows: list[dict] | None = None, log_tail: str = ""):
+    def __init__(self, message: str, rows: list[dict] | None = None, log_tail: str = "", exit_code: int = 1):
         super().__init__(message)
         self.rows = list(rows or [])
         self.log_tail = log_tail
+        #: what ``mhmr`` exits with: 2 when a node refused its input (a bad
+        #: config or plugin, ``mhmr_common.ros_glue.spin_nodes``), else 1
+        self.exit_code = exit_code
+
+
+#: a node's exit code when it refused its input (ConfigError): restarting it cannot help
+EXIT_BAD_INPUT = 2
+
+
+def _input_error(c: "Child", rows: list[dict]) -> TeamError:
+    """TeamError for a child that exited with EXIT_BAD_INPUT: its own one-line
+    reason (the last "error: " line of its log), prefixed with its name."""
+    lines = [line.strip() for line in _tail(c.log_path, 20).splitlines()]
+    reason = next((line[len("error: "):] for line in reversed(lines) if line.startswith("error: ")), None)
+    if reason is None:
+        return TeamError(f"{c.name} refused its input (exit code 2); log: {c.log_path}", rows, _tail(c.log_path),
+                         exit_code=EXIT_BAD_INPUT)
+    return TeamError(f"{c.name}: {reason}", rows, exit_code=EXIT_BAD_INPUT)
 
 
 @dataclass
@@ -223,6 +241,8 @@ class Team:
                     on_episode(rows[-1])
                 continue
             code = world.popen.poll()
+            if code == EXIT_BAD_INPUT and not path.exists():
+                raise _input_error(world, rows)
             if code is not None and not path.exists():
                 raise TeamError(f"world exited with {_exit_status(code)} before run {run} finished; "
                                 f"log: {world.log_path}", rows, _tail(world.log_path))
@@ -238,6 +258,8 @@ class Team:
     def _restart_or_fail(self, c: Child, rows: list[dict]) -> None:
         """Start a dead team node again (one line on stderr), or raise TeamError
         when it may not be restarted or has used up max_respawns."""
+        if c.popen.returncode == EXIT_BAD_INPUT:
+            raise _input_error(c, rows)       # it would refuse the same input again
         status = _exit_status(c.popen.returncode)
         used = self.respawns.get(c.name, 0)
         if not (self.respawn and c.restartable) or used >= self.max_respawns:

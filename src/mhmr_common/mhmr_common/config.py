@@ -20,17 +20,24 @@ from typing import Any, Callable
 
 import yaml
 
+from . import plugins
+from .errors import ConfigError
+
 TEAMS_DIR = "teams"
 TERRAINS_DIR = "terrains"
 MODELS_DIR = "models"
 SECTION_FILES = ("world.yaml", "agents.yaml", "allocator.yaml", "trust.yaml", "experiments/paper.yaml")
 
-MODEL_NAMES: tuple[str, ...] = ("notrust", "monir", "xu_dudek", "guo_yang", "ali_et_al", "guo_et_al", "ect")
-POLICIES: tuple[str, ...] = ("nearest_unclaimed", "trust_weighted")
 
-
-class ConfigError(ValueError):
-    """A configuration problem, phrased for the user in one line."""
+def __getattr__(name: str) -> tuple[str, ...]:
+    """``MODEL_NAMES`` (the seven built-in trust models) and ``POLICIES`` (the
+    built-in allocation policies), by name, read from the entry points the
+    built-ins register like any plugin (``mhmr_common.plugins``)."""
+    if name == "MODEL_NAMES":
+        return plugins.builtin_names(plugins.TRUST_MODELS)
+    if name == "POLICIES":
+        return plugins.builtin_names(plugins.ALLOCATION_POLICIES)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def config_dir() -> Path:
@@ -113,6 +120,7 @@ def load_config(team: str | None = None, model: str | None = None,
     """
     root = root or config_dir()
     cfg = load_defaults(root)
+    from_files = set(cfg["models"])
     user: dict = {}
     if isinstance(overrides, (str, Path)):
         user = read_yaml(overrides, what="--config")
@@ -145,7 +153,32 @@ def load_config(team: str | None = None, model: str | None = None,
     if model is not None:
         cfg["trust"]["model"] = model
     validate(cfg)
+    _resolve_parts(cfg, from_files, set(user.get("models") or {}))
     return cfg
+
+
+def _resolve_parts(cfg: dict, from_files: set[str], user_models: set[str]) -> None:
+    """Plugins (SPEC section 10): refuse a run's model or policy whose name a
+    plugin also claims, and give every trust model this config names but
+    ``config/models/`` has no file for (a plugin) its declared defaults, under
+    what the user set, so ``trust.model: my_model`` needs no YAML of one's own
+    and the resolved config holds every parameter that ran. Only named plugins
+    are imported: a broken one elsewhere cannot stop this run."""
+    plugins.check_unambiguous(plugins.TRUST_MODELS, cfg["trust"]["model"], "trust.model")
+    plugins.check_unambiguous(plugins.ALLOCATION_POLICIES, cfg["allocator"]["policy"], "allocator.policy")
+    experiment = cfg["experiment"]
+    named = [cfg["trust"]["model"], *experiment["models"], experiment["baseline"], *sorted(user_models)]
+    for name in dict.fromkeys(named):
+        if name in from_files:
+            continue
+        found, part = plugins.load(plugins.TRUST_MODELS, name, f"models.{name}")
+        defaults = plugins.parameter_defaults(found, part)
+        section = cfg["models"].get(name)
+        if section is None:
+            cfg["models"][name] = defaults
+        elif isinstance(section, dict):
+            cfg["models"][name] = {**defaults, **section}
+        # anything else is reported by the model registry's parameter check
 
 
 # --------------------------------------------------------------------------- validation
@@ -213,6 +246,15 @@ def _names_of(allowed: tuple[str, ...]) -> Check:
     return check
 
 
+def _registered(group: str, many: bool = False) -> Check:
+    """A name (or, ``many``, a non-empty list of names) of ``group``'s entry
+    points (``mhmr_common.plugins``), looked up when checked: plugins count."""
+    def check(value: Any) -> str | None:
+        allowed = plugins.names(group)
+        return _names_of(allowed)(value) if many else _choice(*allowed)(value)
+    return check
+
+
 PROB = _number(0.0, 1.0)
 POS = _number(0.0, lo_open=True)
 NONNEG = _number(0.0)
@@ -243,11 +285,11 @@ SCHEMA: dict[str, Any] = {
         "rewards": {k: _number() for k in ("success_per_complexity", "failure", "move", "wasted_move",
                                            "invalid_perform", "wait", "refused")},
     },
-    "allocator": {"policy": _choice(*POLICIES), "refusal_cooldown_steps": _number(0, integer=True),
+    "allocator": {"policy": _registered(plugins.ALLOCATION_POLICIES), "refusal_cooldown_steps": _number(0, integer=True),
                   "failure_cooldown_steps": _number(0, integer=True), "min_travel_time_s": POS},
-    "trust": {"model": _choice(*MODEL_NAMES), "gate": _choice("default", "all"), "gate_threshold": PROB},
-    "experiment": {"models": _names_of(MODEL_NAMES), "teams": ("teams", None), "runs": _number(1, 100000, integer=True),
-                   "seed": _number(0, 2**32 - 1, integer=True), "baseline": _choice(*MODEL_NAMES),
+    "trust": {"model": _registered(plugins.TRUST_MODELS), "gate": _choice("default", "all"), "gate_threshold": PROB},
+    "experiment": {"models": _registered(plugins.TRUST_MODELS, many=True), "teams": ("teams", None), "runs": _number(1, 100000, integer=True),
+                   "seed": _number(0, 2**32 - 1, integer=True), "baseline": _registered(plugins.TRUST_MODELS),
                    "confidence": _number(0.5, 1.0, lo_open=False)},
 }
 
@@ -305,9 +347,10 @@ def validate(cfg: dict, root: Path | None = None) -> None:
                               f"{terrain['obstacle_max_side_m']} (got {terrain['obstacle_min_side_m']})")
     if not isinstance(cfg.get("models"), dict):
         raise ConfigError(f"config: models must be a mapping of model name -> parameters (got {_fmt(cfg.get('models'))})")
-    unknown_models = sorted(set(cfg["models"]) - set(MODEL_NAMES))
+    model_names = plugins.names(plugins.TRUST_MODELS)
+    unknown_models = sorted(set(cfg["models"]) - set(model_names))
     if unknown_models:
-        raise ConfigError(f"config: unknown model section models.{unknown_models[0]} (allowed: {', '.join(MODEL_NAMES)})")
+        raise ConfigError(f"config: unknown model section models.{unknown_models[0]} (allowed: {', '.join(model_names)})")
 
 
 def skill_learning_enabled(cfg: dict) -> bool:

@@ -8,7 +8,14 @@ from trust_test_helpers import MODEL_NAMES, make_agents
 
 
 def test_registry_has_the_seven_models():
-    assert tuple(MODELS) == MODEL_NAMES
+    # the built-ins come from trust_server's own entry points, like any plugin's
+    from mhmr_common import plugins
+    assert sorted(MODELS) == sorted(MODEL_NAMES)
+    assert plugins.builtin_names(plugins.TRUST_MODELS) == tuple(sorted(MODEL_NAMES))
+    for name in MODEL_NAMES:
+        entry = plugins.entry(plugins.TRUST_MODELS, name, "trust.model")
+        assert entry.builtin and entry.origin == "built-in"
+        assert MODELS[name].name == name
 
 
 @pytest.mark.parametrize("model", MODEL_NAMES)

@@ -18,11 +18,21 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from mhmr_common import plugins
 from mhmr_common.config import ConfigError
 from mhmr_common.protocol import ATTRIBUTES, COMPLEXITIES, AgentSpec, AttemptDecision, TaskOutcome, WorldSnapshot
 
 from .models import create_model
 from .models.base import PooledView, TaskInfo, TeamInfo, TrustModel
+
+#: how far outside [0, 1] a model's trust may stray by rounding alone (ECT's
+#: facet weights need only sum to 1 within 1e-6); anything beyond is an error
+TRUST_TOLERANCE = 1e-6
+
+
+class TrustValueError(ConfigError):
+    """A model returned trust that is not a finite number in [0, 1]: one line
+    naming the model, the observer, the agent and the task (exit code 2)."""
 
 
 def _is_index(value: Any) -> bool:
@@ -69,6 +79,7 @@ class TrustServerCore(PooledView):
         self.seed, self.run = int(seed), int(run)
         self.team = team_info(cfg, agents)
         self.model: TrustModel = create_model(name, models[name], self.team)
+        self._builtin_model = plugins.entry(plugins.TRUST_MODELS, name, "trust.model").builtin
         self.gate = cfg["trust"]["gate"]
         self.gate_threshold = float(cfg["trust"]["gate_threshold"])
         self._observers = self.team.observers
@@ -146,7 +157,8 @@ class TrustServerCore(PooledView):
         """Pooled trust per [agent, attribute, complexity - 1] (read-only, cached)."""
         if self._table is None:
             w = self._weights()
-            table = np.einsum("on,onjc->njc", w, self.model.trust_grid()) / w.sum(axis=0)[:, None, None]
+            grid = self._checked_grid(self.model.trust_grid, (len(self._observers), len(self.agents), 3, 3))
+            table = np.einsum("on,onjc->njc", w, grid) / w.sum(axis=0)[:, None, None]
             table.setflags(write=False)
             self._table = table
         return self._table
@@ -155,10 +167,38 @@ class TrustServerCore(PooledView):
         """Task-independent pooled trust per agent (read-only, cached)."""
         if self._overall is None:
             w = self._weights()
-            overall = (w * self.model.overall_grid()).sum(axis=0) / w.sum(axis=0)
+            grid = self._checked_grid(self.model.overall_grid, (len(self._observers), len(self.agents)))
+            overall = (w * grid).sum(axis=0) / w.sum(axis=0)
             overall.setflags(write=False)
             self._overall = overall
         return self._overall
+
+    def _checked_grid(self, compute, shape: tuple[int, ...]) -> np.ndarray:
+        """A model's grid, refused unless it has ``shape`` and every value is a
+        finite number in [0, 1]: a plugin's NaN must stop the run here, where
+        it can be named, not turn into a silently different allocation."""
+        name = self.model_name
+        try:
+            grid = np.asarray(compute(), dtype=float)
+        except ConfigError:
+            raise
+        except Exception as exc:  # noqa: BLE001  a plugin may raise anything
+            if self._builtin_model:
+                raise
+            raise TrustValueError(f"trust model {name!r}: {compute.__name__}() raised {type(exc).__name__}: {exc}") \
+                from None
+        if grid.shape != shape:
+            raise TrustValueError(f"trust model {name!r}: {compute.__name__}() must have shape {shape} "
+                                  f"(got {grid.shape})")
+        bad = ~(np.isfinite(grid) & (grid >= -TRUST_TOLERANCE) & (grid <= 1.0 + TRUST_TOLERANCE))
+        if bad.any():
+            where = tuple(int(i) for i in np.argwhere(bad)[0])
+            observer = self._observers[where[0]]
+            who = "the team log" if observer < 0 else self.agents[observer].name
+            task = "overall (no task)" if len(where) == 2 else f"a {ATTRIBUTES[where[2]]} task of complexity {where[3] + 1}"
+            raise TrustValueError(f"trust model {name!r} returned {grid[where]!r} as {who}'s trust in agent "
+                                  f"{self.agents[where[1]].name} on {task} (trust must be a finite number in [0, 1])")
+        return grid
 
     def _check_target(self, target: Any) -> int:
         if not _is_index(target) or not 0 <= target < len(self.agents):

@@ -31,7 +31,7 @@ import numpy as np
 
 from mhmr_common.protocol import ATTRIBUTES, COMPLEXITIES, AgentSpec, Assignment, Event, WorldSnapshot
 
-from .policies import get_policy
+from .policies import check_choice, get_policy
 
 NO_POI = -1
 STATE_VERSION = 1
@@ -191,10 +191,13 @@ class Allocator:
             candidates = [poi for poi in sorted(snapshot.pois, key=lambda p: p.id)
                           if not poi.done and poi.performer < 0 and poi.id not in claimed]
         if free and candidates:
+            def is_blocked(agent: int, poi_id: int) -> bool:
+                return board.is_blocked(agent, poi_id, step)
             choice = self.policy(
                 free=free, candidates=candidates, snapshot=snapshot, specs=self.agents, trust=trust,
-                is_blocked=lambda agent, poi_id: board.is_blocked(agent, poi_id, step),
-                ground_speed_factor=self.ground_speed_factor, min_travel_time_s=self.min_travel_time_s)
+                is_blocked=is_blocked, ground_speed_factor=self.ground_speed_factor,
+                min_travel_time_s=self.min_travel_time_s)
+            choice = check_choice(self.policy_name, choice, free, candidates, is_blocked, step)
             for agent, poi_id in sorted(choice.items()):
                 board.claim(agent, poi_id)
         return tuple(Assignment(step, agent, claims.get(agent, NO_POI)) for agent in range(len(self.agents)))

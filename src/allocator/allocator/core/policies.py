@@ -1,4 +1,8 @@
-"""Allocation policies, registered by name (SPEC section 7; config allocator.policy).
+"""Allocation policies, registered by name (SPEC sections 7 and 10; config allocator.policy).
+
+Policies are entry points of group ``mhmr.allocation_policies``: the two here
+and any plugin's, found the same way (``get_policy``). What a policy returns is
+checked every step (``check_choice``), so a plugin cannot corrupt the board.
 
 A policy matches free agents to candidate POIs for one step. It is called as::
 
@@ -12,11 +16,14 @@ and must be deterministic: no randomness, ties broken by index / id.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping
 from typing import Callable
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from mhmr_common import plugins
+from mhmr_common.config import ConfigError
 from mhmr_common.protocol import AgentSpec, Poi, WorldSnapshot
 
 Policy = Callable[..., dict[int, int]]
@@ -89,14 +96,68 @@ def trust_weighted(*, free: list[int], candidates: list[Poi], snapshot: WorldSna
     return {free[i]: candidates[j].id for i, j in zip(rows, cols) if not blocked[i, j]}
 
 
-POLICIES: dict[str, Policy] = {
-    "nearest_unclaimed": nearest_unclaimed,
-    "trust_weighted": trust_weighted,
-}
+def get_policy(name: str, field: str = "allocator.policy") -> Policy:
+    """The policy registered as ``name`` (entry point group
+    ``mhmr.allocation_policies``; the two above are declared in allocator's
+    setup.py like any plugin's). Only that one is imported."""
+    found, policy = plugins.load(plugins.ALLOCATION_POLICIES, name, field)
+    if not callable(policy) or isinstance(policy, type):
+        raise ConfigError(f"{found.describe()} is not a policy function "
+                          f"(got {type(policy).__name__} {getattr(policy, '__qualname__', policy)!r}); "
+                          f"see allocator.core.policies for the call it must accept")
+    return policy
 
 
-def get_policy(name: str) -> Policy:
-    try:
-        return POLICIES[name]
-    except KeyError:
-        raise ValueError(f"allocator.policy: unknown policy '{name}' (allowed: {', '.join(POLICIES)})") from None
+class _Policies(Mapping):
+    """name -> policy over the registry; names cost no import, policies load on access."""
+
+    def __getitem__(self, name: str) -> Policy:
+        if name not in plugins.names(plugins.ALLOCATION_POLICIES):
+            raise KeyError(name)
+        return get_policy(name)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(plugins.names(plugins.ALLOCATION_POLICIES))
+
+    def __len__(self) -> int:
+        return len(plugins.names(plugins.ALLOCATION_POLICIES))
+
+
+#: config name -> policy: the built-ins, then plugins, each by name
+POLICIES: Mapping[str, Policy] = _Policies()
+
+
+class PolicyError(ConfigError):
+    """A policy's choice breaks the board's rules (one line, exit code 2)."""
+
+
+def check_choice(name: str, choice: object, free: list[int], candidates: list[Poi],
+                 is_blocked: Callable[[int, int], bool], step: int) -> dict[int, int]:
+    """``choice`` as ``{agent: poi_id}``, or PolicyError naming the policy,
+    the step and the rule broken: only free agents, only offered (pending,
+    unclaimed) POIs, no blocked pair, no POI to two agents."""
+    def bad(what: str) -> PolicyError:
+        return PolicyError(f"allocation policy {name!r} at step {step}: {what}")
+
+    if not isinstance(choice, dict):
+        raise bad(f"must return a dict of agent -> poi_id (got {type(choice).__name__})")
+    offered = {poi.id for poi in candidates}
+    free_set = set(free)
+    holder: dict[int, int] = {}
+    for agent, poi_id in choice.items():
+        if not _is_int(agent) or int(agent) not in free_set:
+            raise bad(f"assigned POI {poi_id!r} to agent {agent!r}, which is not free (free: {sorted(free_set)})")
+        if not _is_int(poi_id) or int(poi_id) not in offered:
+            raise bad(f"assigned POI {poi_id!r} to agent {agent}, which is not on offer "
+                      f"(pending, unclaimed: {sorted(offered)})")
+        agent, poi_id = int(agent), int(poi_id)
+        if is_blocked(agent, poi_id):
+            raise bad(f"assigned POI {poi_id} to agent {agent}, a pair blocked after a refusal or failure")
+        if poi_id in holder:
+            raise bad(f"assigned POI {poi_id} to agents {holder[poi_id]} and {agent} (one agent per POI)")
+        holder[poi_id] = agent
+    return {agent: poi_id for poi_id, agent in holder.items()}
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)

@@ -1,7 +1,7 @@
 """Declared model parameters and their one-line validation errors.
 
-Each model lists its parameters as ``PARAMS = {name: Number(...)}``; the
-registry (``models.create_model``) checks a config section against it, so a
+Each model lists its parameters as ``PARAMS = {name: Number(...)}`` (a
+plugin adds ``default=``); the registry (``models.create_model``) checks a config section against it, so a
 bad value reads e.g. ``config: models.ect.alpha_base must be a number in
 [0, 1] (got 2)``.
 """
@@ -23,6 +23,9 @@ class Number:
     lo_open: bool = False
     hi_open: bool = False
     integer: bool = False
+    #: what the parameter is when the config does not set it: required of a
+    #: plugin, whose defaults cannot live in our config/models/ (SPEC section 10)
+    default: float | None = None
 
     def describe(self) -> str:
         kind = "an integer" if self.integer else "a number"

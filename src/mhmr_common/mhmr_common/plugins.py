@@ -1,0 +1,192 @@
+"""Trust models and allocation policies found by Python entry points (SPEC section 10).
+
+A part is an entry point of group ``mhmr.trust_models`` (name -> ``TrustModel``
+subclass) or ``mhmr.allocation_policies`` (name -> policy callable), read with
+``importlib.metadata``. The built-ins register the same way in the metadata of
+``trust_server`` and ``allocator`` (their setup.py), so there is one lookup path:
+a researcher's own package is found exactly as ours are, with no edit to ours.
+
+Why this module knows names but imports nothing until asked: the names come
+from the installed metadata alone (text files), and only the part a config
+names is imported (``load``). A plugin that fails to import therefore cannot
+stop a run that uses a built-in, and validating a config stays fast.
+
+Every problem is a one-line ``ConfigError`` naming the part, the distribution
+that provides it and what to do. A plugin that reuses a built-in's name makes
+that name refused for the part a run uses (``check_unambiguous``), rather than
+silently shadowed or ignored: a result labelled ``ect`` must come from one
+model only.
+
+Pure Python: no rclpy, no numpy. What makes a part valid beyond "it imports"
+(a ``TrustModel`` subclass, a callable) is checked by the package that owns
+the interface (``trust_server.models``, ``allocator.core.policies``).
+"""
+from __future__ import annotations
+
+import importlib.metadata as metadata
+import re
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+from .errors import ConfigError
+
+TRUST_MODELS = "mhmr.trust_models"
+ALLOCATION_POLICIES = "mhmr.allocation_policies"
+
+#: group -> (what its parts are called in messages, the distribution of its built-ins)
+GROUPS: dict[str, tuple[str, str]] = {
+    TRUST_MODELS: ("trust model", "trust-server"),
+    ALLOCATION_POLICIES: ("allocation policy", "allocator"),
+}
+
+BUILT_IN = "built-in"
+
+
+def _normalise(distribution: str) -> str:
+    """PEP 503 name normalisation: trust_server, Trust.Server -> trust-server."""
+    return re.sub(r"[-_.]+", "-", distribution).lower()
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One registered part: its name, what it points at and who provides it."""
+
+    group: str
+    name: str
+    value: str           # "module:attribute"
+    distribution: str    # the distribution's own spelling
+    version: str
+    builtin: bool
+
+    @property
+    def kind(self) -> str:
+        return GROUPS[self.group][0]
+
+    @property
+    def origin(self) -> str:
+        """"built-in" or "<distribution> <version>"."""
+        return BUILT_IN if self.builtin else f"{self.distribution} {self.version}"
+
+    def describe(self) -> str:
+        """E.g. "trust model 'ewma' (mhmr-plugin-template 0.1.0, mhmr_ewma.model:EwmaSuccess)"."""
+        return f"{self.kind} {self.name!r} ({self.origin}, {self.value})"
+
+
+@dataclass(frozen=True)
+class Registry:
+    """What one group holds: usable entries by name, and the plugins whose
+    name is already a built-in's (refused when that name is used)."""
+
+    entries: dict[str, Entry]
+    clashes: dict[str, tuple[Entry, ...]]
+
+
+@lru_cache(maxsize=None)
+def registry(group: str) -> Registry:
+    """Entries of ``group``: built-ins first, then plugins, each by name (the
+    metadata keeps no declaration order)."""
+    if group not in GROUPS:
+        raise ValueError(f"unknown entry-point group {group!r} (allowed: {', '.join(GROUPS)})")
+    builtin_dist = GROUPS[group][1]
+    builtins: dict[str, Entry] = {}
+    plugins: dict[str, list[Entry]] = {}
+    seen: set[tuple[str, str, str]] = set()
+    for ep in sorted(metadata.entry_points(group=group), key=lambda ep: ep.name):
+        dist = ep.dist
+        dist_name = dist.metadata["Name"] if dist is not None else "unknown distribution"
+        version = dist.version if dist is not None else "?"
+        key = (ep.name, ep.value, _normalise(dist_name))
+        if key in seen:          # the same distribution reachable twice on sys.path
+            continue
+        seen.add(key)
+        entry = Entry(group, ep.name, ep.value, dist_name, version, _normalise(dist_name) == builtin_dist)
+        if entry.builtin:
+            builtins.setdefault(entry.name, entry)
+        else:
+            plugins.setdefault(entry.name, []).append(entry)
+    if not builtins:
+        kind = GROUPS[group][0]
+        raise ConfigError(f"no built-in {kind} is registered (entry points {group} of {builtin_dist}): "
+                          f"the mhmr packages are not installed; run scripts/setup")
+    entries = dict(builtins)
+    clashes: dict[str, tuple[Entry, ...]] = {}
+    for name in sorted(plugins):
+        found = plugins[name]
+        if name in builtins:
+            clashes[name] = tuple(found)
+        elif len(found) > 1:
+            clashes[name] = tuple(found)   # two plugins, one name: neither may silently win
+        else:
+            entries[name] = found[0]
+    return Registry(entries, clashes)
+
+
+def names(group: str) -> tuple[str, ...]:
+    """Every name ``group`` offers (built-ins, then plugins), importing nothing."""
+    return tuple(registry(group).entries)
+
+
+def builtin_names(group: str) -> tuple[str, ...]:
+    return tuple(name for name, entry in registry(group).entries.items() if entry.builtin)
+
+
+def entry(group: str, name: str, field: str) -> Entry:
+    """The entry of ``name``; ``field`` (e.g. "trust.model") names where it was
+    asked for. A built-in's name always means the built-in here; whether a
+    plugin also claims it is ``check_unambiguous``'s question."""
+    reg = registry(group)
+    if name in reg.entries:
+        return reg.entries[name]
+    if name in reg.clashes:
+        others = ", ".join(e.origin for e in reg.clashes[name])
+        raise ConfigError(f"config: {field}: {GROUPS[group][0]} {name!r} is registered by more than one "
+                          f"distribution ({others}); uninstall or rename one")
+    raise ConfigError(f"config: {field} must be one of {', '.join(reg.entries)} (got {name!r})")
+
+
+def check_unambiguous(group: str, name: str, field: str) -> None:
+    """Refuse to run ``name`` when a plugin claims a built-in's name: results
+    labelled with it must come from one part only. Asked only for the part a
+    run uses, so such a plugin does not stop runs of the other built-ins."""
+    reg = registry(group)
+    if name in reg.clashes and name in reg.entries:
+        others = ", ".join(e.origin for e in reg.clashes[name])
+        raise ConfigError(f"config: {field}: {GROUPS[group][0]} {name!r} of {others} clashes with the built-in "
+                          f"{name!r}; rename it in that distribution's entry points ({group})")
+    entry(group, name, field)
+
+
+def load(group: str, name: str, field: str) -> tuple[Entry, Any]:
+    """Import the object ``name`` points at (only that one); import errors of
+    any kind become one line naming the plugin and the exception."""
+    found = entry(group, name, field)
+    return found, _load(found)
+
+
+@lru_cache(maxsize=None)
+def _load(found: Entry) -> Any:
+    try:
+        return metadata.EntryPoint(found.name, found.value, found.group).load()
+    except Exception as exc:  # noqa: BLE001  a plugin may raise anything while importing
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise ConfigError(f"{found.describe()} failed to import: {type(exc).__name__}"
+                          f"{': ' + detail if detail else ''}") from None
+
+
+def parameter_defaults(found: Entry, obj: Any) -> dict[str, Any]:
+    """``{parameter: default}`` of a part without a section in ``config/models/``:
+    each rule of its ``PARAMS`` must carry a ``default``, so that naming the part
+    is enough to run it (SPEC section 10)."""
+    params = getattr(obj, "PARAMS", {})
+    if not isinstance(params, dict):
+        raise ConfigError(f"{found.describe()}: PARAMS must be a dict of parameter -> rule "
+                          f"(got {type(params).__name__})")
+    defaults = {}
+    for key, rule in params.items():
+        default = getattr(rule, "default", None)
+        if default is None:
+            raise ConfigError(f"{found.describe()}: parameter {key!r} has no default "
+                              f"(declare it as Number(..., default=...))")
+        defaults[key] = default
+    return defaults
