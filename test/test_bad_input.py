@@ -22,7 +22,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SENTINEL = "sentinel: results of an earlier sweep\n"
-ALL_MODELS = "allowed: notrust, monir, xu_dudek, guo_yang, ali_et_al, guo_et_al, ect"
+ALL_MODELS = "allowed: ali_et_al, ect, guo_et_al, guo_yang, monir, notrust, xu_dudek"
 ALL_TEAMS = "10h10r, 2h2r, 5h5r"
 SMALL_SWEEP = "sweep --models notrust --teams 2h2r --runs 1 --no-progress --out {out}"
 
@@ -127,7 +127,7 @@ CASES = [
     Case("experiment team unknown", "sweep --config {cfg} --out {out}", "experiment: {teams: [9h9r]}\n",
          ("experiment.teams", "9h9r", ALL_TEAMS)),
     Case("experiment model unknown", "sweep --config {cfg} --out {out}", "experiment: {models: [foo]}\n",
-         ("experiment.models", "foo", "notrust, monir")),
+         ("experiment.models", "foo", "ali_et_al, ect, guo_et_al")),
     Case("experiment zero runs", "sweep --config {cfg} --out {out}", "experiment: {runs: 0}\n",
          ("experiment.runs", "got 0", ">= 1")),
     Case("experiment confidence", "sweep --config {cfg} --out {out}", "experiment: {confidence: 2}\n",

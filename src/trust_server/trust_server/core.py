@@ -196,7 +196,7 @@ class TrustServerCore(PooledView):
             observer = self._observers[where[0]]
             who = "the team log" if observer < 0 else self.agents[observer].name
             task = "overall (no task)" if len(where) == 2 else f"a {ATTRIBUTES[where[2]]} task of complexity {where[3] + 1}"
-            raise TrustValueError(f"trust model {name!r} returned {grid[where]!r} as {who}'s trust in agent "
+            raise TrustValueError(f"trust model {name!r} returned {float(grid[where])!r} as {who}'s trust in agent "
                                   f"{self.agents[where[1]].name} on {task} (trust must be a finite number in [0, 1])")
         return grid
 
