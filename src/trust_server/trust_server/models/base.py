@@ -66,7 +66,14 @@ class TeamInfo:
 
 
 class TrustModel(ABC):
-    """Base class of the seven models. Subclasses set ``name``."""
+    """Base class of every model, the seven built-ins and plugins alike.
+
+    Subclasses set ``name`` (the config name, equal to the entry point's in
+    group ``mhmr.trust_models``) and ``PARAMS`` (parameter -> ``params.Number``;
+    a plugin gives each a ``default``), implement the abstract methods, and
+    can check themselves with ``trust_server.testing.check_trust_model``
+    (docs/plugins.md).
+    """
 
     name: str = ""
     #: True if the model has its own should_attempt_task (ECT); only such
