@@ -11,6 +11,10 @@ from allocator.testing import ConformanceError, check_allocation_policy
 from mhmr_common.config import POLICIES as BUILTIN_POLICIES
 
 
+def test_both_builtin_policies_are_registered_by_entry_point():
+    assert BUILTIN_POLICIES == ("nearest_unclaimed", "trust_weighted")
+
+
 @pytest.mark.parametrize("name", BUILTIN_POLICIES)
 def test_every_builtin_policy_passes_the_kit(name):
     check_allocation_policy(POLICIES[name], name=name)
