@@ -69,14 +69,15 @@ class Entry:
         return BUILT_IN if self.builtin else f"{self.distribution} {self.version}"
 
     def describe(self) -> str:
-        """E.g. "trust model 'ewma' (mhmr-plugin-template 0.1.0, mhmr_ewma.model:EwmaSuccess)"."""
+        """E.g. "trust model 'ewma' (mhmr-ewma 0.1.0, mhmr_ewma.model:EwmaSuccess)"."""
         return f"{self.kind} {self.name!r} ({self.origin}, {self.value})"
 
 
 @dataclass(frozen=True)
 class Registry:
     """What one group holds: usable entries by name, and the plugins whose
-    name is already a built-in's (refused when that name is used)."""
+    name is taken, by a built-in (``check_unambiguous`` refuses that name for
+    a run) or by another plugin (neither is offered)."""
 
     entries: dict[str, Entry]
     clashes: dict[str, tuple[Entry, ...]]
