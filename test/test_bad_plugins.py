@@ -60,6 +60,15 @@ PLUGINS = {
         def overall_grid(self):
             return 1.5 * super().overall_grid()
     """}, {MODELS: {"above_one": "above_one:AboveOne"}}),
+    "crashes-in-observe": ({"crashes_in_observe": BETA + """
+    class CrashesInObserve(Beta):
+        '''A bug: a success divides by zero.'''
+        name = "crashes_in_observe"
+
+        def observe(self, outcome, observers):
+            super().observe(outcome, observers)
+            self.ratio = 1 // int(not outcome.success)
+    """}, {MODELS: {"crashes_in_observe": "crashes_in_observe:CrashesInObserve"}}),
     "greedy-policy": ({"greedy_policy": """
         def everyone_first(*, free, candidates, **_):
             return {agent: candidates[0].id for agent in free}
@@ -104,6 +113,8 @@ CASES = [
          "--no-progress --out {out}", None, ("trust model 'nan_trust' returned nan",)),
     Case("trust above one at run time", ("above-one",), f"{RUN} --model above_one", None,
          ("trust model 'above_one' returned 1.", "trust in agent ", "must be a finite number in [0, 1]")),
+    Case("a plugin raises at run time", ("crashes-in-observe",), f"{RUN} --model crashes_in_observe", None,
+         ("trust model 'crashes_in_observe': observe() raised ZeroDivisionError: integer division or modulo by zero",)),
     Case("policy assigns a POI twice", ("greedy-policy",), f"{RUN} --model notrust --config {{cfg}}",
          "allocator: {policy: everyone_first}\n",
          ("allocation policy 'everyone_first' at step 0: assigned POI ", " to agents 0 and 1 (one agent per POI)")),
@@ -183,7 +194,7 @@ def test_mhmr_models_lists_the_good_and_names_each_broken_plugin(sites):
     for name in ("notrust", "ect", "ewma", "nan_trust"):
         assert f"  {name} " in proc.stdout
     errors = proc.stderr.strip().splitlines()
-    assert len(errors) == 4, errors
+    assert len(errors) == 4, errors      # the four that cannot load; the others only fail at run time
     for part in ("'needs_lib'", "'not_a_model'", "'no_default'", "clashes with the built-in 'ect'"):
         assert sum(part in line for line in errors) == 1, (part, errors)
     assert all(line.startswith("mhmr: error: ") for line in errors)

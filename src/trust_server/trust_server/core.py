@@ -30,9 +30,10 @@ from .models.base import PooledView, TaskInfo, TeamInfo, TrustModel
 TRUST_TOLERANCE = 1e-6
 
 
-class TrustValueError(ConfigError):
-    """A model returned trust that is not a finite number in [0, 1]: one line
-    naming the model, the observer, the agent and the task (exit code 2)."""
+class TrustModelError(ConfigError):
+    """A model failed at run time: it returned trust that is not a finite
+    number in [0, 1] (the line names the model, the observer, the agent and the
+    task) or a plugin raised. One line, exit code 2, like bad input."""
 
 
 def _is_index(value: Any) -> bool:
@@ -141,13 +142,26 @@ class TrustServerCore(PooledView):
             raise ValueError(problem)
         for i, o in enumerate(outcomes):
             self._check_outcome(i, o)
-        self.model.note_lost(tuple(st.lost for st in snapshot.agents))
+        self._call_model(self.model.note_lost, tuple(st.lost for st in snapshot.agents))
         for o in outcomes:
             seen = self.observers_of(o, snapshot)
             for h in seen:
                 self.direct[self.team.observer_slot(h), o.agent] += 1
-            self.model.observe(o, seen)
+            self._call_model(self.model.observe, o, seen)
         self._table = self._overall = None
+
+    def _call_model(self, method, *args):
+        """``method(*args)``; a plugin's exception becomes one TrustModelError
+        line (a built-in's stays a traceback: that is our bug to see)."""
+        try:
+            return method(*args)
+        except ConfigError:
+            raise
+        except Exception as exc:  # noqa: BLE001  a plugin may raise anything
+            if self._builtin_model:
+                raise
+            raise TrustModelError(f"trust model {self.model_name!r}: {method.__name__}() raised "
+                                  f"{type(exc).__name__}: {exc}") from None
 
     # ------------------------------------------------------------------ pooling
     def _weights(self) -> np.ndarray:
@@ -178,17 +192,9 @@ class TrustServerCore(PooledView):
         finite number in [0, 1]: a plugin's NaN must stop the run here, where
         it can be named, not turn into a silently different allocation."""
         name = self.model_name
-        try:
-            grid = np.asarray(compute(), dtype=float)
-        except ConfigError:
-            raise
-        except Exception as exc:  # noqa: BLE001  a plugin may raise anything
-            if self._builtin_model:
-                raise
-            raise TrustValueError(f"trust model {name!r}: {compute.__name__}() raised {type(exc).__name__}: {exc}") \
-                from None
+        grid = np.asarray(self._call_model(compute), dtype=float)
         if grid.shape != shape:
-            raise TrustValueError(f"trust model {name!r}: {compute.__name__}() must have shape {shape} "
+            raise TrustModelError(f"trust model {name!r}: {compute.__name__}() must have shape {shape} "
                                   f"(got {grid.shape})")
         bad = ~(np.isfinite(grid) & (grid >= -TRUST_TOLERANCE) & (grid <= 1.0 + TRUST_TOLERANCE))
         if bad.any():
@@ -196,7 +202,7 @@ class TrustServerCore(PooledView):
             observer = self._observers[where[0]]
             who = "the team log" if observer < 0 else self.agents[observer].name
             task = "overall (no task)" if len(where) == 2 else f"a {ATTRIBUTES[where[2]]} task of complexity {where[3] + 1}"
-            raise TrustValueError(f"trust model {name!r} returned {float(grid[where])!r} as {who}'s trust in agent "
+            raise TrustModelError(f"trust model {name!r} returned {float(grid[where])!r} as {who}'s trust in agent "
                                   f"{self.agents[where[1]].name} on {task} (trust must be a finite number in [0, 1])")
         return grid
 
