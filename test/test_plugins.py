@@ -3,8 +3,9 @@ own (examples/mhmr_plugin_template), work everywhere a built-in does.
 
 The template is installed into a temporary folder and reaches the CLI and
 every ROS node it starts through PYTHONPATH (plugin_dists); nothing is
-installed into the shared venv, and the pytest process itself never sees it,
-so its registry stays the built-ins'.
+installed into the shared venv. The pytest process sees it only during the
+one test that drives a team in-process (``plugin_in_this_process``); its
+registry is the built-ins' again afterwards.
 """
 from __future__ import annotations
 
@@ -142,4 +143,48 @@ def test_the_plugin_in_ros_gives_the_batch_metrics(layout, with_policy, template
     assert ros.returncode == 0, ros.stderr
     assert f"model {MODEL}" in ros.stderr
     differing = _same(json.loads(ros.stdout), json.loads(batch.stdout))
+    assert not differing, f"ROS vs batch differ: {differing}"
+
+
+@pytest.fixture
+def plugin_in_this_process(template, monkeypatch):
+    """The template visible to this pytest process and to the children it
+    starts, for one test; afterwards the registry is the built-ins' again."""
+    from mhmr_common import plugins
+    monkeypatch.syspath_prepend(str(template))
+    monkeypatch.setenv("PYTHONPATH", with_paths(None, template)["PYTHONPATH"])
+    plugins.registry.cache_clear()
+    yield
+    monkeypatch.undo()
+    for module in [m for m in sys.modules if m == "mhmr_ewma" or m.startswith("mhmr_ewma.")]:
+        del sys.modules[module]
+    plugins.registry.cache_clear()
+    plugins._load.cache_clear()
+
+
+@pytest.mark.timeout(300)
+def test_a_killed_trust_server_resumes_the_plugin_from_its_checkpoint(plugin_in_this_process, tmp_path):
+    """SIGKILL the trust server mid-episode: the restarted one loads the
+    plugin's state_dict from its checkpoint and the episode is unchanged."""
+    import os
+    import signal
+
+    from mhmr_bringup.episode import run_episode
+    from mhmr_bringup.orchestrator import Team
+    from mhmr_common.config import load_config
+    from test_restart import EPISODE_TIMEOUT_S, KILL_AFTER_STEP, WORLD_PARAMS, asking_step, trust_checkpoint_step, \
+        wait_until
+
+    cfg = load_config("2h2r", MODEL)
+    expected = run_episode(cfg, SEED, 0).row()
+    kill_at = asking_step(cfg, SEED, KILL_AFTER_STEP)
+    with Team(cfg, SEED, 0, 1, "process", run_dir=tmp_path / "run", world_params=WORLD_PARAMS) as team:
+        wait_until(lambda: trust_checkpoint_step(team) >= kill_at, EPISODE_TIMEOUT_S,
+                   f"trust server checkpoint of step {kill_at}", team)
+        os.killpg(team.child("trust_server").popen.pid, signal.SIGKILL)
+        rows = team.wait(timeout_s=EPISODE_TIMEOUT_S)
+        log = team.child("trust_server").log_path.read_text(errors="replace")
+    assert team.respawns == {"trust_server": 1}
+    assert "resumed from the checkpoint of step" in log, log
+    differing = _same(rows[0], expected)
     assert not differing, f"ROS vs batch differ: {differing}"
