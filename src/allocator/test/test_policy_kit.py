@@ -2,7 +2,7 @@
 and each rule it states catches a policy that breaks it."""
 from __future__ import annotations
 
-import random
+import itertools
 
 import pytest
 
@@ -33,9 +33,13 @@ def picks_done_pois(*, free, snapshot, **_):
     return {free[0]: done[0]} if done else {}
 
 
-def picks_at_random(*, free, candidates, **_):
-    rng = random.Random()                    # own generator, but unseeded: not deterministic
-    return {free[0]: rng.choice(candidates).id}
+_calls = itertools.count()
+
+
+def changes_its_mind(*, free, candidates, is_blocked, **_):
+    """Keeps state between calls: the same step gets another answer next time."""
+    options = [poi.id for poi in candidates if not is_blocked(free[0], poi.id)]
+    return {free[0]: options[next(_calls) % 2]} if len(options) >= 2 else {}
 
 
 def crashes(**_):
@@ -46,7 +50,7 @@ def crashes(**_):
     (everyone_takes_the_first, "(one agent per POI)"),
     (ignores_blocks, "a pair blocked after a refusal or failure"),
     (picks_done_pois, "which is not on offer"),
-    (picks_at_random, "the same step gave"),
+    (changes_its_mind, "the same step gave"),
     (crashes, "raised KeyError"),
 ])
 def test_the_kit_names_the_rule_a_policy_breaks(policy, message):
