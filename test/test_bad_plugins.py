@@ -39,6 +39,10 @@ PLUGINS = {
                     {MODELS: {"not_a_model": "not_a_model:build"}}),
     "shadows-ect": ({"shadows_ect": "from trust_server.models.ect import ECT as Model\n"},
                     {MODELS: {"ect": "shadows_ect:Model"}}),
+    "twin-a": ({"twin_a": "from trust_server.models.notrust import NoTrust as Model\n"},
+               {MODELS: {"twin": "twin_a:Model"}}),
+    "twin-b": ({"twin_b": "from trust_server.models.notrust import NoTrust as Model\n"},
+               {MODELS: {"twin": "twin_b:Model"}}),
     "no-default": ({"no_default": BETA + """
     class NoDefault(Beta):
         name = "no_default"
@@ -104,6 +108,8 @@ CASES = [
          ("trust.model", "trust model 'ect' of shadows-ect 0.1 clashes with the built-in 'ect'", "rename it")),
     Case("clashes with a built-in in a sweep", ("shadows-ect",), "sweep --models notrust,ect --out {out}", None,
          ("clashes with the built-in 'ect'",)),
+    Case("two plugins, one name", ("twin-a", "twin-b"), f"{RUN} --model twin", None,
+         ("--model", "trust model 'twin' is registered by more than one distribution (twin-a 0.1, twin-b 0.1)")),
     Case("parameter without a default", ("no-default",), f"{RUN} --model no_default", None,
          ("trust model 'no_default' (no-default 0.1, no_default:NoDefault)", "parameter 'w_f' has no default")),
     Case("NaN trust at run time", ("nan-trust",), f"{RUN} --model nan_trust", None,
@@ -194,8 +200,9 @@ def test_mhmr_models_lists_the_good_and_names_each_broken_plugin(sites):
     for name in ("notrust", "ect", "ewma", "nan_trust"):
         assert f"  {name} " in proc.stdout
     errors = proc.stderr.strip().splitlines()
-    assert len(errors) == 4, errors      # the four that cannot load; the others only fail at run time
-    for part in ("'needs_lib'", "'not_a_model'", "'no_default'", "clashes with the built-in 'ect'"):
+    assert len(errors) == 5, errors      # the five that cannot load; the others only fail at run time
+    for part in ("'needs_lib'", "'not_a_model'", "'no_default'", "clashes with the built-in 'ect'",
+                 "'twin' is registered by more than one distribution"):
         assert sum(part in line for line in errors) == 1, (part, errors)
     assert all(line.startswith("mhmr: error: ") for line in errors)
 

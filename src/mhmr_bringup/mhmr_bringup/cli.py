@@ -45,7 +45,9 @@ _MAX_RUNS = 100000    # as experiment.runs in the config schema
 def _model(text: str) -> str:
     allowed = plugins.names(plugins.TRUST_MODELS)    # built-ins and plugins, nothing imported
     if text not in allowed:
-        raise argparse.ArgumentTypeError(f"unknown model {text!r} (allowed: {', '.join(allowed)})")
+        # a name two plugins claim is not unknown: say so (a built-in's name is refused by the config)
+        raise argparse.ArgumentTypeError(plugins.ambiguity(plugins.TRUST_MODELS, text)
+                                         or f"unknown model {text!r} (allowed: {', '.join(allowed)})")
     return text
 
 

@@ -89,16 +89,8 @@ def describe_policies() -> list[dict[str, Any]]:
 
 def _clashes(group: str) -> list[dict[str, Any]]:
     """Plugins not offered because their name is taken (by a built-in or another plugin)."""
-    out = []
-    for name, entries in plugins.registry(group).clashes.items():
-        for found in entries:
-            record = _base(found)
-            try:
-                plugins.check_unambiguous(group, name, "name")
-            except ConfigError as exc:
-                record["error"] = str(exc)
-            out.append(record)
-    return out
+    return [{**_base(found), "error": plugins.ambiguity(group, name)}
+            for name, entries in plugins.registry(group).clashes.items() for found in entries]
 
 
 def _print_text(records: list[dict[str, Any]], what: str) -> None:
@@ -123,9 +115,9 @@ def cmd_list(args) -> int:
         print(json.dumps(records, indent=2))
     else:
         _print_text(records, "trust models" if args.command == "models" else "allocation policies")
-    broken = [r for r in records if "error" in r]
-    for r in broken:
-        print(f"mhmr: error: {r['error']}", file=sys.stderr)
+    broken = list(dict.fromkeys(r["error"] for r in records if "error" in r))  # two twins, one line
+    for error in broken:
+        print(f"mhmr: error: {error}", file=sys.stderr)
     return EXIT_BROKEN if broken else 0
 
 

@@ -132,6 +132,19 @@ def builtin_names(group: str) -> tuple[str, ...]:
     return tuple(name for name, entry in registry(group).entries.items() if entry.builtin)
 
 
+def ambiguity(group: str, name: str) -> str | None:
+    """Why ``name`` may not be run although something registers it (a plugin
+    reusing a built-in's name, or two plugins one name), or None."""
+    reg = registry(group)
+    if name not in reg.clashes:
+        return None
+    kind, others = GROUPS[group][0], ", ".join(e.origin for e in reg.clashes[name])
+    if name in reg.entries:
+        return (f"{kind} {name!r} of {others} clashes with the built-in {name!r}; rename it in that "
+                f"distribution's entry points ({group})")
+    return f"{kind} {name!r} is registered by more than one distribution ({others}); uninstall or rename one"
+
+
 def entry(group: str, name: str, field: str) -> Entry:
     """The entry of ``name``; ``field`` (e.g. "trust.model") names where it was
     asked for. A built-in's name always means the built-in here; whether a
@@ -139,10 +152,9 @@ def entry(group: str, name: str, field: str) -> Entry:
     reg = registry(group)
     if name in reg.entries:
         return reg.entries[name]
-    if name in reg.clashes:
-        others = ", ".join(e.origin for e in reg.clashes[name])
-        raise ConfigError(f"config: {field}: {GROUPS[group][0]} {name!r} is registered by more than one "
-                          f"distribution ({others}); uninstall or rename one")
+    problem = ambiguity(group, name)
+    if problem:
+        raise ConfigError(f"config: {field}: {problem}")
     raise ConfigError(f"config: {field} must be one of {', '.join(reg.entries)} (got {name!r})")
 
 
@@ -150,11 +162,9 @@ def check_unambiguous(group: str, name: str, field: str) -> None:
     """Refuse to run ``name`` when a plugin claims a built-in's name: results
     labelled with it must come from one part only. Asked only for the part a
     run uses, so such a plugin does not stop runs of the other built-ins."""
-    reg = registry(group)
-    if name in reg.clashes and name in reg.entries:
-        others = ", ".join(e.origin for e in reg.clashes[name])
-        raise ConfigError(f"config: {field}: {GROUPS[group][0]} {name!r} of {others} clashes with the built-in "
-                          f"{name!r}; rename it in that distribution's entry points ({group})")
+    problem = ambiguity(group, name)
+    if problem:
+        raise ConfigError(f"config: {field}: {problem}")
     entry(group, name, field)
 
 
