@@ -18,11 +18,22 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from mhmr_common import plugins
 from mhmr_common.config import ConfigError
 from mhmr_common.protocol import ATTRIBUTES, COMPLEXITIES, AgentSpec, AttemptDecision, TaskOutcome, WorldSnapshot
 
 from .models import create_model
 from .models.base import PooledView, TaskInfo, TeamInfo, TrustModel
+
+#: how far outside [0, 1] a model's trust may stray by rounding alone (ECT's
+#: facet weights need only sum to 1 within 1e-6); anything beyond is an error
+TRUST_TOLERANCE = 1e-6
+
+
+class TrustModelError(ConfigError):
+    """A model failed at run time: it returned trust that is not a finite
+    number in [0, 1] (the line names the model, the observer, the agent and the
+    task) or a plugin raised. One line, exit code 2, like bad input."""
 
 
 def _is_index(value: Any) -> bool:
@@ -69,6 +80,7 @@ class TrustServerCore(PooledView):
         self.seed, self.run = int(seed), int(run)
         self.team = team_info(cfg, agents)
         self.model: TrustModel = create_model(name, models[name], self.team)
+        self._builtin_model = plugins.entry(plugins.TRUST_MODELS, name, "trust.model").builtin
         self.gate = cfg["trust"]["gate"]
         self.gate_threshold = float(cfg["trust"]["gate_threshold"])
         self._observers = self.team.observers
@@ -130,13 +142,26 @@ class TrustServerCore(PooledView):
             raise ValueError(problem)
         for i, o in enumerate(outcomes):
             self._check_outcome(i, o)
-        self.model.note_lost(tuple(st.lost for st in snapshot.agents))
+        self._call_model(self.model.note_lost, tuple(st.lost for st in snapshot.agents))
         for o in outcomes:
             seen = self.observers_of(o, snapshot)
             for h in seen:
                 self.direct[self.team.observer_slot(h), o.agent] += 1
-            self.model.observe(o, seen)
+            self._call_model(self.model.observe, o, seen)
         self._table = self._overall = None
+
+    def _call_model(self, method, *args):
+        """``method(*args)``; a plugin's exception becomes one TrustModelError
+        line (a built-in's stays a traceback: that is our bug to see)."""
+        try:
+            return method(*args)
+        except ConfigError:
+            raise
+        except Exception as exc:  # noqa: BLE001  a plugin may raise anything
+            if self._builtin_model:
+                raise
+            raise TrustModelError(f"trust model {self.model_name!r}: {method.__name__}() raised "
+                                  f"{type(exc).__name__}: {exc}") from None
 
     # ------------------------------------------------------------------ pooling
     def _weights(self) -> np.ndarray:
@@ -146,7 +171,8 @@ class TrustServerCore(PooledView):
         """Pooled trust per [agent, attribute, complexity - 1] (read-only, cached)."""
         if self._table is None:
             w = self._weights()
-            table = np.einsum("on,onjc->njc", w, self.model.trust_grid()) / w.sum(axis=0)[:, None, None]
+            grid = self._checked_grid(self.model.trust_grid, (len(self._observers), len(self.agents), 3, 3))
+            table = np.einsum("on,onjc->njc", w, grid) / w.sum(axis=0)[:, None, None]
             table.setflags(write=False)
             self._table = table
         return self._table
@@ -155,10 +181,30 @@ class TrustServerCore(PooledView):
         """Task-independent pooled trust per agent (read-only, cached)."""
         if self._overall is None:
             w = self._weights()
-            overall = (w * self.model.overall_grid()).sum(axis=0) / w.sum(axis=0)
+            grid = self._checked_grid(self.model.overall_grid, (len(self._observers), len(self.agents)))
+            overall = (w * grid).sum(axis=0) / w.sum(axis=0)
             overall.setflags(write=False)
             self._overall = overall
         return self._overall
+
+    def _checked_grid(self, compute, shape: tuple[int, ...]) -> np.ndarray:
+        """A model's grid, refused unless it has ``shape`` and every value is a
+        finite number in [0, 1]: a plugin's NaN must stop the run here, where
+        it can be named, not turn into a silently different allocation."""
+        name = self.model_name
+        grid = np.asarray(self._call_model(compute), dtype=float)
+        if grid.shape != shape:
+            raise TrustModelError(f"trust model {name!r}: {compute.__name__}() must have shape {shape} "
+                                  f"(got {grid.shape})")
+        bad = ~(np.isfinite(grid) & (grid >= -TRUST_TOLERANCE) & (grid <= 1.0 + TRUST_TOLERANCE))
+        if bad.any():
+            where = tuple(int(i) for i in np.argwhere(bad)[0])
+            observer = self._observers[where[0]]
+            who = "the team log" if observer < 0 else self.agents[observer].name
+            task = "overall (no task)" if len(where) == 2 else f"a {ATTRIBUTES[where[2]]} task of complexity {where[3] + 1}"
+            raise TrustModelError(f"trust model {name!r} returned {float(grid[where])!r} as {who}'s trust in agent "
+                                  f"{self.agents[where[1]].name} on {task} (trust must be a finite number in [0, 1])")
+        return grid
 
     def _check_target(self, target: Any) -> int:
         if not _is_index(target) or not 0 <= target < len(self.agents):

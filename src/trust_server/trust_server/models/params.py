@@ -1,7 +1,8 @@
 """Declared model parameters and their one-line validation errors.
 
-Each model lists its parameters as ``PARAMS = {name: Number(...) | Choice(...)}``; the
-registry (``models.create_model``) checks a config section against it, so a
+Each model lists its parameters as ``PARAMS = {name: Number(...) | Choice(...)}``
+(a plugin adds ``default=``); the registry (``models.create_model``) checks a
+config section against it, so a
 bad value reads e.g. ``config: models.ect.alpha_base must be a number in
 [0, 1] (got 2)``.
 """
@@ -23,6 +24,9 @@ class Number:
     lo_open: bool = False
     hi_open: bool = False
     integer: bool = False
+    #: what the parameter is when the config does not set it: required of a
+    #: plugin, whose defaults cannot live in our config/models/ (SPEC section 10)
+    default: float | None = None
 
     def describe(self) -> str:
         kind = "an integer" if self.integer else "a number"
@@ -53,6 +57,8 @@ class Choice:
     """One of a fixed set of strings (e.g. ECT's ``performance_signal``)."""
 
     choices: tuple[str, ...]
+    #: as Number.default: what the parameter is when the config does not set it
+    default: str | None = None
 
     def describe(self) -> str:
         return "one of " + ", ".join(self.choices)
