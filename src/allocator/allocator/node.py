@@ -25,7 +25,7 @@ from mhmr_common import convert, names
 from mhmr_common.protocol import agent_view
 from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes,
                                   use_sim_time)
-from mhmr_common.team import build_team
+from mhmr_common.team import build_team, external_agents
 
 from .core import Allocator
 
@@ -35,6 +35,7 @@ class AllocatorNode(TeamNode):
         super().__init__(names.ALLOCATOR_NODE)
         use_sim_time(self)
         self.specs = build_team(self.cfg)
+        self.external = set(external_agents(self.cfg))
         self.use_checkpoints("allocator")
         self.pub = self.create_publisher(Assignments, names.ASSIGNMENTS, STEP_QOS)
         # latched, depth 1: a restarted agent gets its latest view at once
@@ -75,7 +76,9 @@ class AllocatorNode(TeamNode):
 
     def _announce(self) -> None:
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
-        missing += self.unmatched([(pub, 1) for pub in self.view_pubs])
+        # an external agent may join after the episode started: its latched view waits for it
+        missing += self.unmatched([(pub, 1) for pub, spec in zip(self.view_pubs, self.specs)
+                                   if spec.name not in self.external])
         self.report_readiness(self.run, missing)
 
     def _on_state(self, msg: WorldState) -> None:

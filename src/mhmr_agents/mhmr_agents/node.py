@@ -29,7 +29,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
 from mhmr_common.protocol import NOT_READY, AgentAction, AttemptDecision
-from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.ros_glue import LATCHED_QOS, STATE_READY, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import Decision, QAgent
@@ -119,6 +119,9 @@ class AgentNode(TeamNode):
             if self.sent is not None and self.sent.step == self.acted:
                 self._publish(self.sent)
             return
+        if not self.run_started and getattr(self, "_last_ready", None) is None:
+            # a run already under way (this agent started late): the world admits an agent by its READY
+            self.heartbeat(self.run, 0, STATE_READY)
         self.run_started = True
         self.acted = int(msg.step)
         decision = self.core.decide_view(convert.agent_view_from_msg(msg))

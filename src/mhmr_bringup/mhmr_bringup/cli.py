@@ -90,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", default=None, help="YAML file overriding any default of config/")
     run.add_argument("--json", action="store_true", help="print metrics as JSON")
     run.add_argument("--run-dir", default=None, help="ros mode: where logs and state go (default: a temp dir)")
+    run.add_argument("--external", type=_list_of(str, "--external"), default=None, metavar="AGENT[,AGENT...]",
+                     help="ros mode: agents played by processes not started here, e.g. uav_1,human_2 "
+                          "(replaces team.external; docs/agent_contract.md)")
     viz_cli.run_options(run)
 
     sweep = sub.add_parser("sweep", help="the paper's experiment: models x teams x runs")
@@ -134,6 +137,8 @@ def cmd_run(args) -> int:
     from mhmr_common.config import load_config
     cfg = load_config(args.team, args.model, overrides)  # validate before starting anything
     viz_cli.check_run_options(args)
+    if args.external is not None:
+        _use_external(cfg, args)
     if args.mode == "batch" and args.discovery != "host":
         raise UsageError(f"mhmr run: --discovery {args.discovery} needs --mode ros (got --mode batch)")
     if args.first_run + args.runs - 1 > _MAX_KEY:
@@ -160,6 +165,21 @@ def cmd_run(args) -> int:
         raise
     _print_metrics(rows, args.json)
     return 0
+
+
+def _use_external(cfg: dict, args) -> None:
+    """--external: check the names against the team, then put them in the config."""
+    from mhmr_common.config import validate
+    from mhmr_common.team import build_team
+    if args.mode != "ros":
+        raise UsageError(f"mhmr run: --external needs --mode ros (got --mode {args.mode})")
+    allowed = [spec.name for spec in build_team(cfg)]
+    for name in args.external:
+        if name not in allowed:
+            raise UsageError(f"mhmr run: --external: unknown agent {name!r} of team {cfg['team']['name']} "
+                             f"(allowed: {', '.join(allowed)})")
+    cfg["team"]["external"] = list(dict.fromkeys(args.external))
+    validate(cfg)
 
 
 def cmd_sweep(args) -> int:

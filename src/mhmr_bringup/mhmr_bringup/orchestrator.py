@@ -16,6 +16,11 @@ its log appended. It resumes from its checkpoint under ``run_dir/state``
 run), and neither are the extra children (a new recorder would start its file
 over).
 
+Agents named in ``team.external`` are not started: a process of someone
+else's (a robot's adapter, our agent node run by hand) plays them by the agent
+contract; ``mhmr_bringup.external`` says what the world waits for and how our
+own agent node would stand in.
+
 Only the world may change trust: each run gets a fresh random key in
 ``run_dir/outcome.key`` (mode 0600) that the world signs its task outcomes with
 and the trust server checks them against (``mhmr_common.auth``); no other
@@ -38,7 +43,7 @@ from mhmr_common.auth import new_key_file
 from mhmr_common.config import ConfigError, config_dir, dump
 from mhmr_common.ros_env import (DISCOVERY_MODES, child_environment, clean_dead_shared_memory, free_domain_id,
                                   release_domain_id)
-from mhmr_common.team import build_team
+from mhmr_common.team import build_team, external_agents
 
 #: after SIGINT, and again after SIGTERM, before the next signal
 GRACE_S = 5.0
@@ -145,8 +150,9 @@ class Team:
             Child("allocator", self._python("allocator.node", self._ros_args(state)),
                   logs / "allocator.log", restartable=True),
         ]
-        specs = build_team(self.cfg)
-        if self.layout == "single":
+        external = set(external_agents(self.cfg))
+        specs = [s for s in build_team(self.cfg) if s.name not in external]
+        if self.layout == "single" and specs:  # none when every agent is external
             argv = [sys.executable, "-c", "from mhmr_agents.node import main_single; main_single()",
                     *self._ros_args({"agents": ",".join(s.name for s in specs), **state})]
             children.append(Child("agents", argv, logs / "agents.log", restartable=True))
@@ -329,6 +335,9 @@ def run_team(cfg: dict, args) -> list[dict]:
                     args.run_dir, extra_children=extra_children_for(args, cfg), discovery=args.discovery)
         print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
               f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
+        from .external import describe_external
+        for line in describe_external(team):
+            print(line, file=sys.stderr)
         with team:
             rows = team.wait()
             let_extra_children_finish(team)  # the recorder closes its file on STOP

@@ -205,6 +205,12 @@ def _ascending(lo: float | None = None, hi: float | None = None) -> Check:
     return check
 
 
+def _string_list(value: Any) -> str | None:
+    if not isinstance(value, list) or any(not isinstance(v, str) or not v for v in value):
+        return "a list of agent names"
+    return None
+
+
 def _names_of(allowed: tuple[str, ...]) -> Check:
     def check(value: Any) -> str | None:
         if not isinstance(value, list) or not value or any(v not in allowed for v in value):
@@ -235,7 +241,9 @@ SCHEMA: dict[str, Any] = {
         "obstacle_max_side_m": ("optional", _number(1, integer=True)),
     },
     "team": {"name": _string, "humans": _number(0, 1000, integer=True), "robots": _number(0, 1000, integer=True),
-             "terrain": _string},
+             "terrain": _string,
+             # agents played by processes we do not start (docs/agent_contract.md)
+             "external": ("optional", _string_list)},
     "agents": {
         "alpha": PROB, "gamma": PROB, "epsilon": PROB, "carry_q": _boolean, "initial_q": _number(),
         "distance_buckets_m": _ascending(0.0, 1e6), "trust_buckets": _ascending(0.0, 1.0),
@@ -295,6 +303,7 @@ def validate(cfg: dict, root: Path | None = None) -> None:
     if cfg["team"]["humans"] + cfg["team"]["robots"] < 1:
         raise ConfigError(f"config: team.humans + team.robots must be >= 1 "
                           f"(got {cfg['team']['humans']} + {cfg['team']['robots']})")
+    _validate_external(cfg)
     terrain = cfg["terrain"]
     if terrain["obstacle_fraction"] > 0:
         for key in ("obstacle_min_side_m", "obstacle_max_side_m"):
@@ -308,6 +317,21 @@ def validate(cfg: dict, root: Path | None = None) -> None:
     unknown_models = sorted(set(cfg["models"]) - set(MODEL_NAMES))
     if unknown_models:
         raise ConfigError(f"config: unknown model section models.{unknown_models[0]} (allowed: {', '.join(MODEL_NAMES)})")
+
+
+def _validate_external(cfg: dict) -> None:
+    """team.external names agents of this team, each once."""
+    external = cfg["team"].get("external", [])
+    if not external:
+        return
+    from .team import build_team  # team imports protocol only; imported here to keep config first
+    allowed = [spec.name for spec in build_team(cfg)]
+    for name in external:
+        if name not in allowed:
+            raise ConfigError(f"config: team.external: unknown agent {_fmt(name)} (allowed: {', '.join(allowed)})")
+    repeated = sorted({name for name in external if external.count(name) > 1})
+    if repeated:
+        raise ConfigError(f"config: team.external names {_fmt(repeated[0])} twice (each agent at most once)")
 
 
 def skill_learning_enabled(cfg: dict) -> bool:

@@ -160,6 +160,14 @@ class TaskOutcome:
     y: float
 
 
+#: Version of the agent contract (docs/agent_contract.md): what an agent node,
+#: ours or an external robot's adapter, must do on which topic with which QoS,
+#: by when. Every node sends it in its heartbeat; the world admits an agent only
+#: when its READY carries this very number. Raise it on any change an existing
+#: adapter would break on.
+AGENT_CONTRACT_VERSION = 1
+
+
 #: ``AttemptDecision.reason`` (and the service reply's) of a trust server that has
 #: no trust for the step yet, e.g. one just restarted: not a refusal, ask again
 NOT_READY = "not_ready"

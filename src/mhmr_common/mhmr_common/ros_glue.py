@@ -28,6 +28,7 @@ from mhmr_interfaces.msg import Heartbeat
 from . import names
 from .checkpoint import Checkpoint, open_checkpoint
 from .config import ConfigError, read_yaml, validate
+from .protocol import AGENT_CONTRACT_VERSION
 
 #: per-step traffic: reliable, deep enough that a slow reader never drops a step
 STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -108,7 +109,8 @@ class TeamNode(Node):
         return self.create_timer(period_s, callback, clock=self.wall_clock)
 
     def heartbeat(self, run: int, step: int, state: int) -> None:
-        msg = Heartbeat(node=self.get_fully_qualified_name(), run=run, step=step, state=state)
+        msg = Heartbeat(node=self.get_fully_qualified_name(), run=run, step=step, state=state,
+                        contract_version=AGENT_CONTRACT_VERSION)
         msg.header.stamp = self.get_clock().now().to_msg()
         self._heartbeat.publish(msg)
 

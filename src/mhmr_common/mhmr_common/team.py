@@ -29,6 +29,13 @@ def build_team(cfg: dict) -> tuple[AgentSpec, ...]:
     return tuple(specs)
 
 
+def external_agents(cfg: dict) -> tuple[str, ...]:
+    """Names of the agents played by processes the orchestrator does not start
+    (``team.external``, docs/agent_contract.md), in team order."""
+    external = set(cfg["team"].get("external", ()))
+    return tuple(spec.name for spec in build_team(cfg) if spec.name in external)
+
+
 def base_skills(cfg: dict, spec: AgentSpec) -> tuple[float, float, float]:
     """The nominal skill profile of the agent's kind, in ATTRIBUTES order."""
     profile = cfg["world"]["kinds"][spec.kind]["skills"]

@@ -16,3 +16,8 @@ uint8 STATE_READY=1      # reset for `run`, every publisher matched its subscrib
 uint8 STATE_RUNNING=2    # stepping `run`; `step` is the last step handled
 uint8 STATE_DONE=3       # finished its last run, about to exit
 uint8 state
+
+# Version of the agent contract (docs/agent_contract.md) the sender keeps. The
+# world admits an agent only after a READY whose version equals its own; on a
+# mismatch it logs one line and ignores that agent's actions.
+uint16 contract_version

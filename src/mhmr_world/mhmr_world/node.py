@@ -6,7 +6,20 @@ one ``/<agent>/action`` per active agent. An agent silent past
 ``action_timeout_s`` WAITs this step; after ``lost_after`` missed steps in a row
 it is marked lost (its task is then released by the allocator). A lost agent
 that sends an action for the current step again (say, respawned from its
-checkpoint) rejoins from that step.
+checkpoint) rejoins from that step; one that shows it is alive otherwise (a
+late action, a READY) rejoins at the next step, so the world waits for it then.
+
+Agents keep the agent contract (docs/agent_contract.md), ours and external
+ones (``team.external``: processes the orchestrator does not start) alike. An
+agent is admitted to a run by a READY heartbeat carrying the world's
+``AGENT_CONTRACT_VERSION``; a READY with another version is refused in one log
+line and that agent's actions are ignored until a right one comes. Before an
+episode the world waits ``startup_timeout_s`` for every node; the episode then
+starts without external agents still missing (they WAIT, are lost after
+``lost_after`` steps and may join later), never without one of ours. Every
+action that cannot count (late, ahead, duplicate, another run, not admitted)
+is ignored and counted; malformed ones are logged with the reason. The counts
+go to the log at the end of each episode.
 
 It runs ``runs`` episodes in a row on the same processes: before each it
 latches an EpisodeControl RESET and waits for every node's READY heartbeat.
@@ -23,6 +36,8 @@ import json
 import os
 import sys
 import time
+from collections import Counter
+from functools import partial
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
@@ -33,10 +48,10 @@ from rosgraph_msgs.msg import Clock
 
 from mhmr_common import auth, convert, names
 from mhmr_common.config import dump
-from mhmr_common.protocol import ActionKind, AgentAction
+from mhmr_common.protocol import AGENT_CONTRACT_VERSION, ActionKind, AgentAction
 from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS,
                                   TeamNode, sim_stamp, spin_nodes)
-from mhmr_common.team import build_team
+from mhmr_common.team import build_team, external_agents
 
 from .core import World
 
@@ -80,9 +95,15 @@ class WorldNode(TeamNode):
 
         self.specs = build_team(self.cfg)
         n = len(self.specs)
-        self.expected_nodes = {f"/{s.name}/{names.AGENT_NODE}" for s in self.specs} | {
+        self.external = set(external_agents(self.cfg))
+        #: the node that speaks for each agent (its heartbeat's ``node``)
+        self.agent_nodes = [f"/{s.name}/{names.AGENT_NODE}" for s in self.specs]
+        self.agent_of_node = {node: i for i, node in enumerate(self.agent_nodes)}
+        #: nodes we start: the episode never begins without them
+        self.expected_nodes = {node for s, node in zip(self.specs, self.agent_nodes) if s.name not in self.external} | {
             f"/{names.TRUST_SERVER_NODE}", f"/{names.ALLOCATOR_NODE}"} | {
             n.strip() for n in str(p("extra_ready_nodes")).split(",") if n.strip()}
+        self.external_nodes = {node for s, node in zip(self.specs, self.agent_nodes) if s.name in self.external}
         # with history: a restarted trust server or allocator catches up on what it missed
         self.state_pub = self.create_publisher(WorldState, names.WORLD_STATE, HISTORY_QOS)
         self.outcomes_pub = self.create_publisher(TaskOutcomes, names.TASK_OUTCOMES, HISTORY_QOS)
@@ -92,17 +113,27 @@ class WorldNode(TeamNode):
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, 10)
         self.pose_pubs = [self.create_publisher(PoseStamped, names.agent_topic(s.name, names.AGENT_POSE), 10)
                           for s in self.specs]
-        for spec in self.specs:
+        for spec in self.specs:  # the topic tells whose action it is; the message must agree
             self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
-                                     self._on_action, STEP_QOS)
+                                     partial(self._on_action, index=spec.index), STEP_QOS)
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
         self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, HISTORY_QOS)
         # the trust server and the allocator read state (agents get their views from the
         # allocator); every node reads control; the trust server reads outcomes
         self.exit_publishers = [self.state_pub, self.outcomes_pub, self.metrics_pub, self.control_pub]
-        self.required = [(self.state_pub, 2), (self.control_pub, n + 2), (self.outcomes_pub, 1)]
+        # external agents are not counted: they may come late, and their READY says they matched
+        self.required = [(self.state_pub, 2), (self.control_pub, n - len(self.external) + 2), (self.outcomes_pub, 1)]
 
         self.ready: dict[str, int] = {}
+        #: agents admitted to the current run (a READY with our contract version)
+        self.admitted: set[int] = set()
+        #: node -> contract version of its last refused READY (logged once per version)
+        self.refused: dict[str, int] = {}
+        #: lost agents that showed they are alive: they rejoin at the next step
+        self.rejoining: set[int] = set()
+        #: actions of this run that could not count: (reason, agent name) -> how many
+        self.ignored: Counter = Counter()
+        self._said: set[tuple[str, int]] = set()  # (reason, agent) already logged this run
         self.run = self.first_run
         self.world: World | None = None
         self.trust_states: dict[int, TrustState] = {}   # step -> trust not yet noted (arrived early)
@@ -123,6 +154,7 @@ class WorldNode(TeamNode):
         self.world = None
         self.outcome_sequence = 0
         self.waiting_since = time.monotonic()
+        self.admitted, self.rejoining, self.ignored, self._said = set(), set(), Counter(), set()
         self.new_run()
         msg = EpisodeControl(command=EpisodeControl.COMMAND_RESET, run=run, seed=self.seed, config_yaml=dump(self.cfg))
         msg.header.stamp = sim_stamp(0, self.step_duration_s)
@@ -130,12 +162,37 @@ class WorldNode(TeamNode):
         self.get_logger().info(f"run {run}: waiting for {len(self.expected_nodes)} nodes to be ready")
 
     def _on_heartbeat(self, msg: Heartbeat) -> None:
-        if msg.state == STATE_READY:
-            self.ready[msg.node] = msg.run
+        if msg.state != STATE_READY:
+            return
+        agent = self.agent_of_node.get(msg.node)
+        if msg.contract_version != AGENT_CONTRACT_VERSION:
+            if self.refused.get(msg.node) != msg.contract_version:
+                self.get_logger().error(
+                    f"{msg.node} refused: it keeps agent contract version {msg.contract_version}, this world "
+                    f"version {AGENT_CONTRACT_VERSION} (docs/agent_contract.md); not admitted")
+                self.refused[msg.node] = msg.contract_version
+            self.ready.pop(msg.node, None)
+            if agent is not None:
+                self.admitted.discard(agent)
+            return
+        self.refused.pop(msg.node, None)
+        self.ready[msg.node] = msg.run
+        if agent is None or msg.run != self.run or agent in self.admitted:
+            return
+        self.admitted.add(agent)
+        if self.world is not None:
+            self.get_logger().warning(f"{self.specs[agent].name} is READY during run {self.run}: admitted")
+            if self.world.lost[agent]:
+                self.rejoining.add(agent)
 
-    def _all_ready(self) -> bool:
+    def _internal_ready(self) -> bool:
         return (all(self.ready.get(node) == self.run for node in self.expected_nodes)
                 and self.matched(self.required))
+
+    def _externals_waited_for(self) -> bool:
+        """Every external agent is READY, or startup_timeout_s is up (it may join later)."""
+        return (all(self.ready.get(node) == self.run for node in self.external_nodes)
+                or time.monotonic() - self.waiting_since > self.startup_timeout_s)
 
     def _begin_episode(self) -> None:
         self.world = World(self.cfg, self.seed, self.run)
@@ -146,6 +203,12 @@ class WorldNode(TeamNode):
         stamp = sim_stamp(0, self.step_duration_s)
         self.pois_pub.publish(convert.world_state_to_msg(self.world.snapshot(), self.specs, stamp))
         self.heartbeat(self.run, 0, STATE_RUNNING)
+        absent = sorted(s.name for s in self.specs if s.name in self.external and s.index not in self.admitted)
+        if absent:
+            self.get_logger().warning(
+                f"run {self.run}: starting without external {', '.join(absent)} (no READY with contract version "
+                f"{AGENT_CONTRACT_VERSION} after {self.startup_timeout_s:g} s): WAITs until it acts, lost after "
+                f"{self.lost_after} missed steps, joins when it is READY")
         self.get_logger().info(f"run {self.run}: all nodes ready, stepping")
         self._publish_step(())
 
@@ -231,6 +294,9 @@ class WorldNode(TeamNode):
             os.replace(tmp, path)  # the orchestrator never reads half a file
         self.get_logger().info(f"run {self.run}: done after {self.world.step} steps, "
                                f"success rate {metrics['success_rate']:.2f}")
+        if self.ignored:
+            counts = ", ".join(f"{reason} {count} ({agent})" for (reason, agent), count in sorted(self.ignored.items()))
+            self.get_logger().warning(f"run {self.run}: actions ignored: {counts}")
         if self.run + 1 < self.first_run + self.runs:
             self._start_run(self.run + 1)
         else:
@@ -243,21 +309,54 @@ class WorldNode(TeamNode):
             self.finish(0)
 
     # ------------------------------------------------------------------ stepping
-    def _on_action(self, msg: AgentActionMsg) -> None:
+    def _ignore(self, reason: str, index: int, detail: str = "") -> None:
+        """Count an action that cannot count; with ``detail`` (a malformed one)
+        also log why, once per reason and agent and run."""
+        self.ignored[(reason, self.specs[index].name)] += 1
+        if detail and (reason, index) not in self._said:
+            self._said.add((reason, index))
+            self.get_logger().warning(f"action on {names.agent_topic(self.specs[index].name, names.AGENT_ACTION)} "
+                                      f"ignored: {detail}")
+
+    def _on_action(self, msg: AgentActionMsg, index: int) -> None:
+        """The checks of docs/agent_contract.md ("What the world does with an action")."""
         world = self.world
-        if world is None or msg.run != self.run or msg.step != world.step or not 0 <= msg.agent < len(self.specs):
-            return  # stale, future or foreign: the barrier only counts this step's actions
-        if msg.agent_id != self.specs[msg.agent].name:
-            self.get_logger().warning(f"action for agent {msg.agent} claims to be {msg.agent_id!r}; ignored")
+        spec = self.specs[index]
+        if world is None:
+            return  # between episodes: nothing to count it against
+        if msg.agent != index or msg.agent_id != spec.name:
+            self._ignore("malformed", index, f"it says agent {msg.agent} {msg.agent_id!r}, the topic is "
+                                             f"agent {index} {spec.name!r}")
             return
-        if world.lost[msg.agent]:
-            world.rejoin(msg.agent)
-            self.missed[msg.agent] = 0
-            self.get_logger().warning(f"{msg.agent_id} is back: rejoins at step {world.step}")
+        if msg.run != self.run:
+            self._ignore("other run", index)
+            return
+        if index not in self.admitted:
+            self._ignore("not admitted", index, f"no READY with agent contract version {AGENT_CONTRACT_VERSION} "
+                                                f"from {self.agent_nodes[index]} in run {self.run}")
+            return
+        if msg.step < world.step:
+            self._ignore("late", index)
+            if world.lost[index] and index not in self.rejoining:
+                self.rejoining.add(index)  # alive after all: wait for it from the next step on
+            return
+        if msg.step > world.step:
+            self._ignore("ahead", index)
+            return
+        if index in self.actions:
+            self._ignore("duplicate", index)  # the first one counts (a restarted agent sends it again)
+            return
+        if world.lost[index]:
+            world.rejoin(index)
+            self.rejoining.discard(index)
+            self.missed[index] = 0
+            self.get_logger().warning(f"{spec.name} is back: rejoins at step {world.step}")
         try:
-            self.actions[msg.agent] = convert.action_from_msg(msg)
+            self.actions[index] = convert.action_from_msg(msg)
         except ValueError:
-            self.get_logger().warning(f"action from {msg.agent_id} has unknown action {msg.action}; treated as WAIT")
+            self._ignore("unknown action kind", index, f"unknown action {msg.action} (allowed: 0 MOVE, 1 PERFORM, "
+                                                       f"2 WAIT); it WAITs this step")
+            self.actions[index] = AgentAction(world.step, index, ActionKind.WAIT, int(world.target[index]))
         self._maybe_apply()
 
     def _maybe_apply(self, timed_out: bool = False) -> None:
@@ -281,13 +380,19 @@ class WorldNode(TeamNode):
         actions = [self.actions.get(i, AgentAction(k, i, ActionKind.WAIT, int(world.target[i]))) for i in active]
         self.actions = {}
         outcomes = world.apply(actions)
+        for i in sorted(self.rejoining):  # in the next snapshot: the allocator assigns it, we wait for it
+            if world.lost[i]:
+                world.rejoin(i)
+                self.missed[i] = 0
+                self.get_logger().warning(f"{self.specs[i].name} is back: rejoins at step {world.step}")
+        self.rejoining = set()
         self._publish_step(outcomes)
 
     def _tick(self) -> None:
         if self.finished.done():
             return
         if self.world is None:
-            if self._all_ready():
+            if self._internal_ready() and self._externals_waited_for():
                 self._begin_episode()
                 return
             missing = [f"READY from {n}" for n in sorted(self.expected_nodes) if self.ready.get(n) != self.run]

@@ -1,0 +1,64 @@
+"""External agents of a team (SPEC section 10): what the world waits for and
+how to stand in for one.
+
+An agent named in ``team.external`` (or ``mhmr run --external``) is played by a
+process the orchestrator does not start: a real robot's adapter, a robot in
+another simulator, or our own agent node run by hand. ``describe_external``
+gives ``mhmr run``'s lines for each: the topics and deadlines of the agent
+contract (docs/agent_contract.md) with this run's values, and the command that
+starts our agent node in its place. That command is part of the interface
+users copy: keep its form.
+"""
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+from mhmr_common import names
+from mhmr_common.config import config_dir, read_yaml
+from mhmr_common.protocol import AGENT_CONTRACT_VERSION
+from mhmr_common.ros_env import dds_profile_path
+from mhmr_common.team import build_team, external_agents
+
+#: the world parameters an external agent's deadlines come from
+_WAITS = ("startup_timeout_s", "action_timeout_s", "lost_after")
+
+
+def world_waits(team) -> dict:
+    """startup_timeout_s, action_timeout_s and lost_after of ``team``'s world:
+    the params file the orchestrator passes, then the team's own overrides."""
+    params = read_yaml(config_dir() / "ros" / "world.yaml", what="config/ros/world.yaml")
+    values = dict(params.get(names.WORLD_NODE, {}).get("ros__parameters", {}))
+    values.update(team.world_params)
+    return {key: values[key] for key in _WAITS}
+
+
+def stand_in_command(team, agent_id: str) -> str:
+    """The shell line that runs our agent node as ``agent_id`` of ``team``
+    (its domain, its DDS profile, its run directory's config)."""
+    env = {"ROS_DOMAIN_ID": str(team.domain), "FASTRTPS_DEFAULT_PROFILES_FILE": str(dds_profile_path(team.discovery))}
+    argv = ["python", "-m", "mhmr_agents.node", "--ros-args", "-p", f"config_file:={Path(team.config_file)}",
+            "-r", f"__ns:=/{agent_id}"]
+    return " ".join([*(f"{key}={shlex.quote(value)}" for key, value in env.items()), *map(shlex.quote, argv)])
+
+
+def describe_external(team) -> list[str]:
+    """``mhmr run``'s lines about each external agent of ``team`` (none without)."""
+    external = external_agents(team.cfg)
+    if not external:
+        return []
+    waits = world_waits(team)
+    kinds = {spec.name: spec.kind for spec in build_team(team.cfg)}
+    lines = []
+    for agent_id in external:
+        node = f"/{agent_id}/{names.AGENT_NODE}"
+        lines += [
+            f"mhmr: external {kinds[agent_id]} {agent_id}: not started here. The world waits "
+            f"{waits['startup_timeout_s']:g} s for READY from {node} on {names.HEARTBEAT} (contract version "
+            f"{AGENT_CONTRACT_VERSION}, docs/agent_contract.md), then {waits['action_timeout_s']:g} s per step "
+            f"for {names.agent_topic(agent_id, names.AGENT_ACTION)} (it reads "
+            f"{names.agent_topic(agent_id, names.AGENT_VIEW)}); silent for {waits['lost_after']} steps = lost, "
+            f"its task released; READY again = rejoins at the next step.",
+            f"mhmr:   our agent node in its place: {stand_in_command(team, agent_id)}",
+        ]
+    return lines
