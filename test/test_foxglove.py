@@ -25,10 +25,24 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 FAKE_TEAM = r"""
 import rclpy
+from builtin_interfaces.msg import Time
 from mhmr_interfaces.msg import AgentState, EpisodeMetrics, Poi, TrustEstimate, TrustState, WorldState
 from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS
+from mhmr_common.protocol import AgentSpec, Poi as PoiRecord
+from mhmr_world import scene
+from nav_msgs.msg import OccupancyGrid
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
+import numpy as np
 rclpy.init()
 node = rclpy.create_node("fake_world")
+grid = np.zeros((4, 5), dtype=bool)
+grid[1, 2] = True
+node.create_publisher(OccupancyGrid, "/map", LATCHED_QOS).publish(scene.occupancy_grid(grid, 1.0, Time()))
+node.create_publisher(MarkerArray, "/world/poi_markers", LATCHED_QOS).publish(
+    scene.poi_markers([PoiRecord(0, 5.0, 6.0, 1, 2, 0.6)], Time(), first_of_episode=True))
+tf_pub = node.create_publisher(TFMessage, "/tf", STEP_QOS)
+specs = [AgentSpec(0, "uav_1", "uav", 2.0, 20.0)]
 state_pub = node.create_publisher(WorldState, "/world/state", STEP_QOS)
 trust_pub = node.create_publisher(TrustState, "/trust/state", STEP_QOS)
 metrics_pub = node.create_publisher(EpisodeMetrics, "/episode/metrics", LATCHED_QOS)
@@ -43,6 +57,7 @@ try:
         msg.agents[0].position.x = float(k % 100)
         msg.pois = [Poi(id=0, attribute=1, complexity=2)]
         state_pub.publish(msg)
+        tf_pub.publish(scene.agent_transforms(specs, np.array([[float(k % 100), 2.0]]), Time(sec=k)))
         trust_pub.publish(TrustState(run=0, step=k, model="ect", estimates=[
             TrustEstimate(agent=0, agent_id="uav_1", trust=0.61, facet_names=["competence"], facets=[0.7])]))
         k += 1
@@ -109,7 +124,8 @@ def test_a_client_receives_scene_and_trust(ros_env, spawn, line_waiter):
     line_waiter(team, "PUBLISHING", timeout=30)
 
     meta, received = asyncio.run(_collect(f"ws://{HOST}:{port}", {"/scene", "/trust", "/world/summary",
-                                                                           "/episode/metrics"}, 30.0))
+                                                                           "/episode/metrics", "/map", "/tf",
+                                                                           "/world/poi_markers"}, 30.0))
     assert meta["channels"]["/scene"]["schemaName"] == "foxglove.SceneUpdate"
     assert meta["channels"]["/scene"]["encoding"] == "protobuf"
     assert b"agent/uav_1" in received["/scene"] and b"map" in received["/scene"]
@@ -120,6 +136,22 @@ def test_a_client_receives_scene_and_trust(ros_env, spawn, line_waiter):
     assert summary["pois_pending"] == 1
     metrics = json.loads(received["/episode/metrics"])
     assert metrics["success_rate"] == pytest.approx(0.8) and metrics["mean_completion_time_s"] is None
+
+    # the standard scene topics, forwarded as ROS 2 messages: decoded from the advertised schema alone
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+    decoded = {}
+    for topic, type_name in (("/map", "nav_msgs/msg/OccupancyGrid"), ("/tf", "tf2_msgs/msg/TFMessage"),
+                             ("/world/poi_markers", "visualization_msgs/msg/MarkerArray")):
+        channel = meta["channels"][topic]
+        assert (channel["schemaName"], channel["encoding"], channel["schemaEncoding"]) == (type_name, "cdr", "ros2msg")
+        schema = Schema(id=1, name=type_name, encoding="ros2msg", data=channel["schema"].encode())
+        decoded[topic] = DecoderFactory().decoder_for("cdr", schema)(received[topic])
+    assert (decoded["/map"].info.width, decoded["/map"].info.height) == (5, 4)
+    assert [i for i, v in enumerate(decoded["/map"].data) if v] == [1 * 5 + 2]
+    assert decoded["/tf"].transforms[0].child_frame_id == "uav_1"
+    assert decoded["/world/poi_markers"].markers[0].action == 3  # DELETEALL, then the POI
+    assert decoded["/world/poi_markers"].markers[1].ns == "pois"
 
     # bound to this host only
     listening = [c.laddr for c in psutil.Process(view.pid).net_connections(kind="tcp")

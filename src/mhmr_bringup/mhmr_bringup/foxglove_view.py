@@ -13,7 +13,11 @@ Channels it serves:
 - ``/trust`` (JSON): ``{"run", "step", "model", "trust": {agent: value},
   "facets": {agent: {facet: value}}}`` per step, for Plot panels;
 - ``/world/summary`` (JSON): step, run, POIs done and pending, lost agents;
-- ``/episode/metrics`` (JSON): the metrics of each finished episode.
+- ``/episode/metrics`` (JSON): the metrics of each finished episode;
+- ``/map``, ``/world/poi_markers``, ``/tf`` (``ros2msg`` schemas, ``cdr``): the
+  world's standard scene topics (``mhmr_world.scene``), forwarded as the bytes
+  came off the wire, so Foxglove's 3D panel shows them as it does from a
+  recording or a ROS bridge.
 
 It is not part of the lockstep: the world never waits for it, and a slow or
 absent Foxglove client changes nothing in the run.
@@ -27,6 +31,10 @@ from mhmr_common import names
 from mhmr_common.protocol import ATTRIBUTES, KINDS
 
 VIEW_NODE = "foxglove_view"
+#: the world's standard scene topics the view forwards untouched: (topic, type, latched)
+FORWARDED = ((names.MAP, "nav_msgs/msg/OccupancyGrid", True),
+             (names.POI_MARKERS, "visualization_msgs/msg/MarkerArray", True),
+             (names.TF, "tf2_msgs/msg/TFMessage", False))
 DEFAULT_PORT = 8765
 HOST = "127.0.0.1"   # never any other address: the view is for this host
 
@@ -98,6 +106,15 @@ def _make_node_class():
             self.create_subscription(WorldState, names.WORLD_POIS, self._on_state, LATCHED_QOS)
             self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, STEP_QOS)
             self.create_subscription(EpisodeMetrics, names.EPISODE_METRICS, self._on_metrics, LATCHED_QOS)
+            from .recorder import schema_text
+            from .ros_tools import import_type
+            self.forwarded = []  # kept: a channel that is garbage-collected is closed
+            for topic, type_name, latched in FORWARDED:
+                channel = foxglove.Channel(topic, message_encoding="cdr", schema=foxglove.Schema(
+                    name=type_name, encoding="ros2msg", data=schema_text(type_name).encode()))
+                self.forwarded.append(channel)
+                self.create_subscription(import_type(type_name), topic, channel.log,
+                                         LATCHED_QOS if latched else STEP_QOS, raw=True)
             # the one line a test or a user waits for
             print(f"foxglove view: ws://{HOST}:{self.server.port}", flush=True)
 

@@ -67,6 +67,9 @@ def recorded_topics(cfg: dict) -> list[RecordedTopic]:
         RecordedTopic(names.ASSIGNMENTS, "mhmr_interfaces/msg/Assignments", STEP, 1),
         RecordedTopic(names.TRUST_STATE, "mhmr_interfaces/msg/TrustState", STEP, 1),
         RecordedTopic(names.TRUST_MARKERS, "visualization_msgs/msg/MarkerArray", SENSOR, 1),
+        RecordedTopic(names.MAP, "nav_msgs/msg/OccupancyGrid", LATCHED, 1),
+        RecordedTopic(names.POI_MARKERS, "visualization_msgs/msg/MarkerArray", LATCHED, 1),
+        RecordedTopic(names.TF, "tf2_msgs/msg/TFMessage", STEP, 1),
         # world + trust server + allocator + one per agent (+ the recorder's own, not required)
         RecordedTopic(names.HEARTBEAT, "mhmr_interfaces/msg/Heartbeat", LATCHED, n + 3),
     ]

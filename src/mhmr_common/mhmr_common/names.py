@@ -20,6 +20,10 @@ ASSIGNMENTS = "/allocator/assignments"
 TRUST_STATE = "/trust/state"
 TRUST_MARKERS = "/trust/markers"
 HEARTBEAT = "/mhmr/heartbeat"               # readiness and liveness of every node
+# the scene, in standard types, for RViz2 and Foxglove
+MAP = "/map"                                # nav_msgs/OccupancyGrid of the obstacles, latched
+POI_MARKERS = "/world/poi_markers"          # visualization_msgs/MarkerArray of the POIs, latched
+TF = "/tf"                                  # tf2_msgs/TFMessage: map -> <agent> each step
 #: per-step topics whose writers keep their last 100 samples (transient_local) so a
 #: restarted team node can catch up; a tool watching live subscribes to them volatile,
 #: or it would first get a burst of old steps

@@ -44,7 +44,10 @@ from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, TrustState, WorldState
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from nav_msgs.msg import OccupancyGrid
 from rosgraph_msgs.msg import Clock
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
 
 from mhmr_common import auth, convert, names
 from mhmr_common.config import dump
@@ -53,6 +56,7 @@ from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STATE_DONE, STATE_RE
                                   TeamNode, sim_stamp, spin_nodes)
 from mhmr_common.team import build_team, external_agents
 
+from . import scene
 from .core import World
 
 
@@ -111,6 +115,11 @@ class WorldNode(TeamNode):
         self.control_pub = self.create_publisher(EpisodeControl, names.EPISODE_CONTROL, LATCHED_QOS)
         self.metrics_pub = self.create_publisher(EpisodeMetrics, names.EPISODE_METRICS, LATCHED_QOS)
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, 10)
+        # the scene for RViz2 and Foxglove (scene.py): map and POIs latched for late viewers
+        self.map_pub = self.create_publisher(OccupancyGrid, names.MAP, LATCHED_QOS)
+        self.poi_markers_pub = self.create_publisher(MarkerArray, names.POI_MARKERS, LATCHED_QOS)
+        self.tf_pub = self.create_publisher(TFMessage, names.TF, STEP_QOS)
+        self._markers_of: tuple | None = None  # the POI states the last markers showed
         self.pose_pubs = [self.create_publisher(PoseStamped, names.agent_topic(s.name, names.AGENT_POSE), 10)
                           for s in self.specs]
         for spec in self.specs:  # the topic tells whose action it is; the message must agree
@@ -202,6 +211,8 @@ class WorldNode(TeamNode):
         self.missed = [0] * len(self.specs)
         stamp = sim_stamp(0, self.step_duration_s)
         self.pois_pub.publish(convert.world_state_to_msg(self.world.snapshot(), self.specs, stamp))
+        self.map_pub.publish(scene.occupancy_grid(self.world.obstacles, self.world.resolution, stamp))
+        self._markers_of = None
         self.heartbeat(self.run, 0, STATE_RUNNING)
         absent = sorted(s.name for s in self.specs if s.name in self.external and s.index not in self.admitted)
         if absent:
@@ -222,6 +233,7 @@ class WorldNode(TeamNode):
             self.outcomes_pub.publish(self._signed(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp)))
         snapshot = world.snapshot()
         self.state_pub.publish(convert.world_state_to_msg(snapshot, self.specs, stamp))
+        self._publish_scene(snapshot, stamp)
         for spec, pub in zip(self.specs, self.pose_pubs):
             if not pub.get_subscription_count():
                 continue  # nobody listens to this agent's pose: skip building it
@@ -238,6 +250,15 @@ class WorldNode(TeamNode):
         now = time.monotonic()
         self.deadline = now + self.action_timeout_s
         self.next_step_at = now + (1.0 / self.rate_hz if self.rate_hz > 0 else 0.0)
+
+    def _publish_scene(self, snapshot, stamp) -> None:
+        """POI markers when a POI changed (always at an episode's start), /tf when someone listens."""
+        shown = tuple(p.done for p in snapshot.pois)
+        if shown != self._markers_of:
+            self.poi_markers_pub.publish(scene.poi_markers(snapshot.pois, stamp, first_of_episode=self._markers_of is None))
+            self._markers_of = shown
+        if self.tf_pub.get_subscription_count():
+            self.tf_pub.publish(scene.agent_transforms(self.specs, self.world.pos, stamp))
 
     def _signed(self, msg: TaskOutcomes) -> TaskOutcomes:
         """Number the message and, with a key, sign it (mhmr_common.auth)."""

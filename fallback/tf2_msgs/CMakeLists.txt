@@ -1,0 +1,17 @@
+# Built by scripts/setup only when `import tf2_msgs` fails (the pip wheels do
+# not ship it): /tf then has its standard type. Where ROS installs tf2_msgs
+# (a system Jazzy), that package is used and this one is left out.
+cmake_minimum_required(VERSION 3.16)
+project(tf2_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/TFMessage.msg"
+  DEPENDENCIES geometry_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
