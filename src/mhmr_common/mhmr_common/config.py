@@ -211,6 +211,27 @@ def _string_list(value: Any) -> str | None:
     return None
 
 
+#: where an agent's position comes from: simulated by the world, or its own odometry
+POSE_SOURCES = ("sim", "odom")
+
+
+def _agent_settings(value: Any) -> str | None:
+    """team.agents: {agent: {pose_source: sim|odom, map_from_odom: [x, y, yaw]}}."""
+    want = "a mapping of agent name -> {pose_source: sim|odom, map_from_odom: [x_m, y_m, yaw_rad]}"
+    if not isinstance(value, dict):
+        return want
+    for name, settings in value.items():
+        if not isinstance(name, str) or not isinstance(settings, dict) or set(settings) - {"pose_source", "map_from_odom"}:
+            return want
+        if settings.get("pose_source", "sim") not in POSE_SOURCES:
+            return want
+        transform = settings.get("map_from_odom", [0.0, 0.0, 0.0])
+        if (not isinstance(transform, list) or len(transform) != 3
+                or any(_number()(v) for v in transform)):
+            return want
+    return None
+
+
 def _names_of(allowed: tuple[str, ...]) -> Check:
     def check(value: Any) -> str | None:
         if not isinstance(value, list) or not value or any(v not in allowed for v in value):
@@ -243,7 +264,9 @@ SCHEMA: dict[str, Any] = {
     "team": {"name": _string, "humans": _number(0, 1000, integer=True), "robots": _number(0, 1000, integer=True),
              "terrain": _string,
              # agents played by processes we do not start (docs/agent_contract.md)
-             "external": ("optional", _string_list)},
+             "external": ("optional", _string_list),
+             # per-agent settings of external agents (docs/agent_contract.md, "Poses from the robot")
+             "agents": ("optional", _agent_settings)},
     "agents": {
         "alpha": PROB, "gamma": PROB, "epsilon": PROB, "carry_q": _boolean, "initial_q": _number(),
         "distance_buckets_m": _ascending(0.0, 1e6), "trust_buckets": _ascending(0.0, 1.0),
@@ -322,7 +345,7 @@ def validate(cfg: dict, root: Path | None = None) -> None:
 def _validate_external(cfg: dict) -> None:
     """team.external names agents of this team, each once."""
     external = cfg["team"].get("external", [])
-    if not external:
+    if not external and not cfg["team"].get("agents"):
         return
     from .team import build_team  # team imports protocol only; imported here to keep config first
     allowed = [spec.name for spec in build_team(cfg)]
@@ -332,6 +355,12 @@ def _validate_external(cfg: dict) -> None:
     repeated = sorted({name for name in external if external.count(name) > 1})
     if repeated:
         raise ConfigError(f"config: team.external names {_fmt(repeated[0])} twice (each agent at most once)")
+    for name, settings in cfg["team"].get("agents", {}).items():
+        if name not in allowed:
+            raise ConfigError(f"config: team.agents: unknown agent {_fmt(name)} (allowed: {', '.join(allowed)})")
+        if settings.get("pose_source", "sim") == "odom" and name not in external:
+            raise ConfigError(f"config: team.agents.{name}.pose_source: odom needs {name} in team.external "
+                              f"(got team.external = {_fmt(external)})")
 
 
 def skill_learning_enabled(cfg: dict) -> bool:

@@ -36,6 +36,7 @@ SHOULD_ATTEMPT_TASK = "/trust_server/should_attempt_task"
 AGENT_POSE = "pose"
 AGENT_ACTION = "action"
 AGENT_VIEW = "view"                         # the allocator's per-step AgentView for that agent
+AGENT_ODOM = "odom"                         # nav_msgs/Odometry of an external agent with pose_source: odom
 
 MAP_FRAME = "map"
 

@@ -36,6 +36,14 @@ def external_agents(cfg: dict) -> tuple[str, ...]:
     return tuple(spec.name for spec in build_team(cfg) if spec.name in external)
 
 
+def odom_agents(cfg: dict) -> dict[str, tuple[float, float, float]]:
+    """External agents whose pose comes from their own nav_msgs/Odometry:
+    name -> map_from_odom (x m, y m, yaw rad), the pose of their odom frame in map."""
+    settings = cfg["team"].get("agents", {})
+    return {name: tuple(float(v) for v in s.get("map_from_odom", (0.0, 0.0, 0.0)))  # type: ignore[misc]
+            for name, s in settings.items() if s.get("pose_source", "sim") == "odom"}
+
+
 def base_skills(cfg: dict, spec: AgentSpec) -> tuple[float, float, float]:
     """The nominal skill profile of the agent's kind, in ATTRIBUTES order."""
     profile = cfg["world"]["kinds"][spec.kind]["skills"]

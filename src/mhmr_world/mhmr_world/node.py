@@ -21,6 +21,15 @@ action that cannot count (late, ahead, duplicate, another run, not admitted)
 is ignored and counted; malformed ones are logged with the reason. The counts
 go to the log at the end of each episode.
 
+An external agent with ``pose_source: odom`` (``team.agents``) reports its
+pose as ``nav_msgs/Odometry`` on ``/<agent>/odom`` in its own odom frame; the
+world maps it with the agent's ``map_from_odom`` (x, y, yaw) and takes the
+latest sample received before the step is applied as the agent's position at
+the end of the step, instead of simulating its motion. A sample the core
+finds unbelievable (``World.check_pose``: NaN, off the map, in an obstacle,
+too fast) is rejected for that step, counted and logged; the agent keeps its
+last accepted pose.
+
 It runs ``runs`` episodes in a row on the same processes: before each it
 latches an EpisodeControl RESET and waits for every node's READY heartbeat.
 
@@ -33,6 +42,7 @@ of its last step (the final outcomes folded in) has come, or after
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -44,7 +54,7 @@ from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, TrustState, WorldState
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from nav_msgs.msg import OccupancyGrid
+from nav_msgs.msg import OccupancyGrid, Odometry
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
@@ -54,7 +64,12 @@ from mhmr_common.config import dump
 from mhmr_common.protocol import AGENT_CONTRACT_VERSION, ActionKind, AgentAction
 from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS,
                                   TeamNode, sim_stamp, spin_nodes)
-from mhmr_common.team import build_team, external_agents
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: odometry as robots publish it: best effort matches best-effort and reliable writers alike
+ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+from mhmr_common.team import build_team, external_agents, odom_agents
 
 from . import scene
 from .core import World
@@ -126,6 +141,14 @@ class WorldNode(TeamNode):
             self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
                                      partial(self._on_action, index=spec.index), STEP_QOS)
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
+        index_of = {s.name: s.index for s in self.specs}
+        #: agent index -> map_from_odom (x, y, yaw) of the agents whose pose is their odometry
+        self.map_from_odom = {index_of[name]: transform for name, transform in odom_agents(self.cfg).items()}
+        self.odom: dict[int, Odometry] = {}  # the latest sample of each, until a step takes it
+        self.odom_rejected: Counter = Counter()  # (reason, agent name) -> samples rejected this run
+        for i in self.map_from_odom:
+            self.create_subscription(Odometry, names.agent_topic(self.specs[i].name, names.AGENT_ODOM),
+                                     partial(self._on_odom, index=i), ODOM_QOS)
         self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, HISTORY_QOS)
         # the trust server and the allocator read state (agents get their views from the
         # allocator); every node reads control; the trust server reads outcomes
@@ -164,6 +187,7 @@ class WorldNode(TeamNode):
         self.outcome_sequence = 0
         self.waiting_since = time.monotonic()
         self.admitted, self.rejoining, self.ignored, self._said = set(), set(), Counter(), set()
+        self.odom, self.odom_rejected = {}, Counter()
         self.new_run()
         msg = EpisodeControl(command=EpisodeControl.COMMAND_RESET, run=run, seed=self.seed, config_yaml=dump(self.cfg))
         msg.header.stamp = sim_stamp(0, self.step_duration_s)
@@ -205,6 +229,7 @@ class WorldNode(TeamNode):
 
     def _begin_episode(self) -> None:
         self.world = World(self.cfg, self.seed, self.run)
+        self.world.use_reported_poses(self.map_from_odom)
         self.trust_states = {}
         self.ending_at = None
         self.actions = {}
@@ -315,6 +340,9 @@ class WorldNode(TeamNode):
             os.replace(tmp, path)  # the orchestrator never reads half a file
         self.get_logger().info(f"run {self.run}: done after {self.world.step} steps, "
                                f"success rate {metrics['success_rate']:.2f}")
+        if self.odom_rejected:
+            counts = ", ".join(f"{reason} {count} ({agent})" for (reason, agent), count in sorted(self.odom_rejected.items()))
+            self.get_logger().warning(f"run {self.run}: odometry rejected: {counts}")
         if self.ignored:
             counts = ", ".join(f"{reason} {count} ({agent})" for (reason, agent), count in sorted(self.ignored.items()))
             self.get_logger().warning(f"run {self.run}: actions ignored: {counts}")
@@ -380,6 +408,26 @@ class WorldNode(TeamNode):
             self.actions[index] = AgentAction(world.step, index, ActionKind.WAIT, int(world.target[index]))
         self._maybe_apply()
 
+    def _on_odom(self, msg: Odometry, index: int) -> None:
+        self.odom[index] = msg  # only the latest counts: the step takes it when it is applied
+
+    def _take_odometry(self) -> None:
+        """Hand each odom agent's latest sample, in map, to the core for this step."""
+        world = self.world
+        for i, msg in sorted(self.odom.items()):
+            tx, ty, yaw = self.map_from_odom[i]
+            ox, oy = msg.pose.pose.position.x, msg.pose.pose.position.y
+            x = tx + math.cos(yaw) * ox - math.sin(yaw) * oy
+            y = ty + math.sin(yaw) * ox + math.cos(yaw) * oy
+            rejected = world.report_pose(i, x, y)
+            if rejected is not None:
+                reason, detail = rejected
+                name = self.specs[i].name
+                self.odom_rejected[(reason, name)] += 1
+                self.get_logger().warning(f"{name} odometry at step {world.step} rejected, {reason}: {detail}; "
+                                          f"it keeps ({world.pos[i, 0]:.2f}, {world.pos[i, 1]:.2f})")
+        self.odom = {}
+
     def _maybe_apply(self, timed_out: bool = False) -> None:
         world = self.world
         if world is None or self.ending_at is not None:
@@ -400,6 +448,7 @@ class WorldNode(TeamNode):
                     world.mark_lost(i)
         actions = [self.actions.get(i, AgentAction(k, i, ActionKind.WAIT, int(world.target[i]))) for i in active]
         self.actions = {}
+        self._take_odometry()
         outcomes = world.apply(actions)
         for i in sorted(self.rejoining):  # in the next snapshot: the allocator assigns it, we wait for it
             if world.lost[i]:

@@ -83,6 +83,10 @@ class World:
         self._overlapping: set[tuple[int, int]] = set()
         self._assigned_step = np.zeros(n, dtype=int)
         self.trajectory: list[np.ndarray] = [self.pos.copy()]
+        # agents whose pose is reported by the robot (its odometry), not simulated: see report_pose
+        self.reported = np.zeros(n, dtype=bool)
+        self._report: dict[int, tuple[float, float]] = {}
+        self._accepted_at = np.full(n, -1)  # step of the last accepted report (-1: the start pose)
 
     # ------------------------------------------------------------------ set-up
     def _setup_rng(self, what: int) -> np.random.Generator:
@@ -191,6 +195,54 @@ class World:
         the allocator released it when the agent was lost."""
         self.lost[agent] = False
 
+    # ------------------------------------------------------------------ reported poses
+    def use_reported_poses(self, agents) -> None:
+        """These agents' positions come from report_pose (a robot's odometry)
+        instead of the world's motion model; distance, reach, collisions and
+        the trajectory then follow the reports."""
+        for i in agents:
+            self.reported[i] = True
+
+    def check_pose(self, i: int, x: float, y: float) -> tuple[str, str] | None:
+        """Why (reason, detail) a reported map pose for this step is not
+        believable, or None: not a number, off the map, inside an obstacle (a
+        ground agent), or farther from the last accepted pose than the agent's
+        kind can move in the steps since."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return "not a number", f"({x}, {y})"
+        if not (0.0 <= x <= self.map_size and 0.0 <= y <= self.map_size):
+            return "off the map", f"({x:.2f}, {y:.2f}) is outside [0, {self.map_size:g}] m"
+        if self._ground[i] and not self._free(x, y):
+            return "inside an obstacle", f"({x:.2f}, {y:.2f}) is in a blocked cell"
+        steps = self.step - int(self._accepted_at[i])
+        limit = float(self._speed[i]) * steps
+        jump = math.hypot(x - self.pos[i, 0], y - self.pos[i, 1])
+        if jump > limit * (1.0 + 1e-9) + 1e-9:
+            return "too fast", (f"{jump:.2f} m in {steps} step(s) from ({self.pos[i, 0]:.2f}, {self.pos[i, 1]:.2f}); "
+                                f"a {self.specs[i].kind} moves at most {limit:.2f} m")
+        return None
+
+    def report_pose(self, i: int, x: float, y: float) -> tuple[str, str] | None:
+        """The agent's map pose at the end of this step, as its robot reports
+        it; returns check_pose's reason when rejected (the agent then keeps its
+        last accepted pose)."""
+        reason = self.check_pose(i, x, y)
+        if reason is None:
+            self._report[i] = (float(x), float(y))
+            self._accepted_at[i] = self.step
+        return reason
+
+    def _follow_report(self, i: int) -> float:
+        """Put agent i where its report says; the distance travelled."""
+        report = self._report.pop(i, None)
+        if report is None:
+            return 0.0
+        travelled = math.hypot(report[0] - self.pos[i, 0], report[1] - self.pos[i, 1])
+        self.pos[i] = report
+        self.distance[i] += travelled
+        self.counters.total_distance_m += travelled
+        return travelled
+
     # ------------------------------------------------------------------ stepping
     def apply(self, actions: Sequence[AgentAction]) -> tuple[TaskOutcome, ...]:
         """Apply one step of actions (missing agents WAIT) and advance the clock."""
@@ -211,6 +263,8 @@ class World:
                 event = Event.PERFORMING
             elif action.refused:
                 event = Event.REFUSED
+            elif action.kind == ActionKind.MOVE and self.reported[i]:
+                event = Event.MOVED if self._follow_report(i) > 0 else Event.WASTED_MOVE
             elif action.kind == ActionKind.MOVE:
                 event = self._move(i, action.poi_id)
             elif action.kind == ActionKind.PERFORM:
@@ -228,6 +282,9 @@ class World:
             self.last_event[i] = event
             self.last_event_poi[i] = event_poi
             self.counters.count_event(event)
+            if self.reported[i]:
+                self._follow_report(i)  # a robot that WAITs or works may still have moved
+        self._report = {}  # a lost agent's report goes nowhere
         self._count_collisions()
         self.calibration.record(k, outcomes)
         self.step += 1
