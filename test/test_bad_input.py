@@ -77,6 +77,8 @@ CASES = [
          ("--config", "mapping at top level", "got list")),
     Case("unknown external agent", "run --external uav_1,uav_9", None,
          ("--external", "'uav_9'", "allowed: human_1, human_2, uav_1, ugv_1")),
+    Case("realtime with rate", "run --realtime --rate 5", None, ("--realtime", "--rate", "got --rate 5")),
+    Case("realtime in batch mode", "run --mode batch --realtime", None, ("--realtime", "--mode ros")),
     Case("external in batch mode", "run --mode batch --external uav_1", None, ("--external", "--mode ros")),
     Case("unknown team.external", "run --mode batch --config {cfg}", "team: {external: [ugv_3]}\n",
          ("team.external", "'ugv_3'", "allowed: human_1, human_2, uav_1, ugv_1")),

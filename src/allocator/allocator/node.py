@@ -19,6 +19,7 @@ from __future__ import annotations
 import sys
 
 from mhmr_interfaces.msg import AgentView as AgentViewMsg
+from builtin_interfaces.msg import Time
 from mhmr_interfaces.msg import Assignments, EpisodeControl, TrustState, WorldState
 
 from mhmr_common import convert, names
@@ -72,7 +73,7 @@ class AllocatorNode(TeamNode):
         self.next_step = step + 1
         self.run_started = True  # mid-episode: no readiness round, the world is already stepping
         self.get_logger().warning(f"run {self.run}: resumed from the checkpoint of step {step}")
-        self._publish(step, state["assignments"], state["views"])
+        self._publish(step, state["assignments"], state["views"], state.get("stamp"))
 
     def _announce(self) -> None:
         missing = ["an EpisodeControl RESET on " + names.EPISODE_CONTROL] if self.run is None else []
@@ -99,21 +100,24 @@ class AllocatorNode(TeamNode):
     def _advance(self) -> None:
         while self.next_step in self.states and self.next_step in self.trust:
             k = self.next_step
-            snapshot = convert.world_state_from_msg(self.states.pop(k))
+            state_msg = self.states.pop(k)
+            snapshot = convert.world_state_from_msg(state_msg)
+            stamp = (int(state_msg.header.stamp.sec), int(state_msg.header.stamp.nanosec))
             table = convert.trust_table_from_msg(self.trust.pop(k), len(self.specs))
             assignments = self.core.assign(snapshot, table)
             views = [agent_view(snapshot, a.agent, a.poi_id, table) for a in assignments]
             if self.checkpoint is not None:  # before anything goes out: a restart re-sends, never skips
                 self.checkpoint.save(self.run, k, {"board": self.core.state_dict(), "assignments": assignments,
-                                                   "views": views})
-            self._publish(k, assignments, views)
+                                                   "views": views, "stamp": stamp})
+            self._publish(k, assignments, views, stamp)
             self.next_step = k + 1
         for buffer in (self.states, self.trust):  # a final (done) trust state has no assignment to wait for
             for old in [s for s in buffer if s < self.next_step]:
                 del buffer[old]
 
-    def _publish(self, k: int, assignments, views) -> None:
-        stamp = sim_stamp(k, self.step_duration_s)
+    def _publish(self, k: int, assignments, views, stamp: tuple[int, int] | None) -> None:
+        """``stamp``: (sec, nanosec) of the world's state k, which step k's messages carry."""
+        stamp = sim_stamp(k, self.step_duration_s) if stamp is None else Time(sec=stamp[0], nanosec=stamp[1])
         if self.pub.get_subscription_count():  # the team reads views; this is for whoever watches
             self.pub.publish(convert.assignments_to_msg(assignments, self.specs, self.run, k, stamp))
         for view in views:

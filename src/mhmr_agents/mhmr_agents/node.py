@@ -61,7 +61,8 @@ class AgentNode(TeamNode):
         self.acted = -1                                  # last step we decided on
         self.sent: AgentAction | None = None             # the action we sent for step ``acted``
         self.asking: tuple[Decision, ShouldAttemptTask.Request] | None = None  # awaiting a reply
-        self.early: AgentViewMsg | None = None  # a restarted agent's view may come before the RESET does
+        self.early: AgentViewMsg | None = None
+        self.stamp = None  # header stamp of the last view (sim time, or wall time with --realtime)  # a restarted agent's view may come before the RESET does
         self.readiness_timer(self._announce)
         self._retry_timer = self.wall_timer(RETRY_S, self._retry)  # runs only while a request is out
         self._retry_timer.cancel()
@@ -114,6 +115,7 @@ class AgentNode(TeamNode):
             return
         if msg.run != self.run or msg.step < self.acted:
             return
+        self.stamp = msg.header.stamp  # the world's time of this step: our action carries it
         if msg.step == self.acted:
             # a view we already acted on (the allocator or this agent restarted): say it again
             if self.sent is not None and self.sent.step == self.acted:
@@ -173,8 +175,8 @@ class AgentNode(TeamNode):
             self.unsent = action
             self._flush_timer.reset()
             return
-        self.action_pub.publish(convert.action_to_msg(action, self.run, self.spec.name,
-                                                      sim_stamp(action.step, self.step_duration_s)))
+        stamp = self.stamp if self.stamp is not None else sim_stamp(action.step, self.step_duration_s)
+        self.action_pub.publish(convert.action_to_msg(action, self.run, self.spec.name, stamp))
 
     def _flush(self) -> None:
         if self.unsent is None:

@@ -83,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="ros mode: one process per agent (default) or all agents in one process")
     run.add_argument("--rate", type=_positive_float("--rate"), default=None,
                      help="ros mode: cap on steps per second (default: as fast as the barrier allows)")
+    run.add_argument("--realtime", action="store_true",
+                     help="ros mode: one step every world.step_duration_s of wall time, stamps on the wall clock "
+                          "(for real robots; --rate is for faster-than-real-time runs)")
     run.add_argument("--domain", type=_domain, default=None, help="ros mode: ROS_DOMAIN_ID (default: a free one)")
     run.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
                      help="ros mode: host keeps all DDS traffic on this host (default); subnet lets the team "
@@ -139,6 +142,11 @@ def cmd_run(args) -> int:
     viz_cli.check_run_options(args)
     if args.external is not None:
         _use_external(cfg, args)
+    if args.realtime and args.mode != "ros":
+        raise UsageError(f"mhmr run: --realtime needs --mode ros (got --mode {args.mode})")
+    if args.realtime and args.rate is not None:
+        raise UsageError(f"mhmr run: --realtime steps every world.step_duration_s = {cfg['world']['step_duration_s']:g} s "
+                         f"of wall time; leave out --rate (got --rate {args.rate:g})")
     if args.mode == "batch" and args.discovery != "host":
         raise UsageError(f"mhmr run: --discovery {args.discovery} needs --mode ros (got --mode batch)")
     if args.first_run + args.runs - 1 > _MAX_KEY:

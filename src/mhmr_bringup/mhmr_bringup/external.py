@@ -48,6 +48,8 @@ def describe_external(team) -> list[str]:
     if not external:
         return []
     waits = world_waits(team)
+    per_step = (f"until the step ends ({team.cfg['world']['step_duration_s']:g} s of wall time, --realtime)"
+                if team.world_params.get("realtime") else f"{waits['action_timeout_s']:g} s per step")
     kinds = {spec.name: spec.kind for spec in build_team(team.cfg)}
     lines = []
     for agent_id in external:
@@ -55,7 +57,7 @@ def describe_external(team) -> list[str]:
         lines += [
             f"mhmr: external {kinds[agent_id]} {agent_id}: not started here. The world waits "
             f"{waits['startup_timeout_s']:g} s for READY from {node} on {names.HEARTBEAT} (contract version "
-            f"{AGENT_CONTRACT_VERSION}, docs/agent_contract.md), then {waits['action_timeout_s']:g} s per step "
+            f"{AGENT_CONTRACT_VERSION}, docs/agent_contract.md), then {per_step} "
             f"for {names.agent_topic(agent_id, names.AGENT_ACTION)} (it reads "
             f"{names.agent_topic(agent_id, names.AGENT_VIEW)}); silent for {waits['lost_after']} steps = lost, "
             f"its task released; READY again = rejoins at the next step.",

@@ -332,7 +332,8 @@ def run_team(cfg: dict, args) -> list[dict]:
     previous = signal.signal(signal.SIGTERM, _raise_terminate)
     try:
         team = Team(cfg, args.seed, args.first_run, args.runs, args.layout, args.rate or 0.0, args.domain,
-                    args.run_dir, extra_children=extra_children_for(args, cfg), discovery=args.discovery)
+                    args.run_dir, world_params={"realtime": True} if getattr(args, "realtime", False) else {},
+                    extra_children=extra_children_for(args, cfg), discovery=args.discovery)
         print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
               f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
         from .external import describe_external

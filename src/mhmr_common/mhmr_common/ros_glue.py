@@ -48,9 +48,10 @@ STATE_STARTING, STATE_READY, STATE_RUNNING, STATE_DONE = (Heartbeat.STATE_STARTI
                                                           Heartbeat.STATE_RUNNING, Heartbeat.STATE_DONE)
 
 
-def sim_stamp(step: int, step_duration_s: float) -> Time:
-    """The stamp of step ``step`` in sim time, computed, never read off a clock."""
-    nanos = int(round(step * step_duration_s * 1e9))
+def sim_stamp(step: int, step_duration_s: float, origin_ns: int = 0) -> Time:
+    """The stamp of step ``step``, computed, never read off a clock: sim time
+    from 0, or from ``origin_ns`` (the wall-clock start of a --realtime episode)."""
+    nanos = origin_ns + int(round(step * step_duration_s * 1e9))
     return Time(sec=nanos // 1_000_000_000, nanosec=nanos % 1_000_000_000)
 
 

@@ -33,6 +33,14 @@ last accepted pose.
 It runs ``runs`` episodes in a row on the same processes: before each it
 latches an EpisodeControl RESET and waits for every node's READY heartbeat.
 
+With ``realtime`` (``mhmr run --realtime``) step k starts at wall time
+t0 + k * ``step_duration_s`` (t0: when the episode starts) and every stamp of
+the run is that wall-clock time, not sim time from 0, so a robot's own data
+and ours line up without ``/clock``. Step k is applied at t0 + (k+1) *
+``step_duration_s`` with the actions that came by then (the rest WAIT and
+count as missed); ``action_timeout_s`` does not apply. ``rate_hz`` is for
+faster-than-real-time runs and cannot be combined with it.
+
 It also reads ``/trust/state``, as any evaluator could, to score the team's
 trust against the truth only it knows (``core.calibration``): every step's
 trust is noted in step order, and an episode's metrics go out once the trust
@@ -60,7 +68,7 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from mhmr_common import auth, convert, names
-from mhmr_common.config import dump
+from mhmr_common.config import ConfigError, dump
 from mhmr_common.protocol import AGENT_CONTRACT_VERSION, ActionKind, AgentAction
 from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS,
                                   TeamNode, sim_stamp, spin_nodes)
@@ -85,6 +93,8 @@ class WorldNode(TeamNode):
         self.declare_parameter("rate_hz", 0.0, ParameterDescriptor(
             description="cap on steps per second; 0 = as fast as the barrier allows",
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10000.0, step=0.0)]))
+        self.declare_parameter("realtime", False, ParameterDescriptor(
+            description="one step every world.step_duration_s of wall time, stamps on the wall clock"))
         self.declare_parameter("action_timeout_s", 10.0, ParameterDescriptor(
             description="wall time to wait for an agent's action before it WAITs this step",
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)]))
@@ -108,6 +118,12 @@ class WorldNode(TeamNode):
         self.rate_hz, self.action_timeout_s = float(p("rate_hz")), float(p("action_timeout_s"))
         self.lost_after, self.startup_timeout_s = int(p("lost_after")), float(p("startup_timeout_s"))
         self.trust_timeout_s = float(p("trust_timeout_s"))
+        self.realtime = bool(p("realtime"))
+        if self.realtime and self.rate_hz > 0:
+            raise ConfigError(f"world: realtime steps every world.step_duration_s = {self.step_duration_s:g} s; "
+                              f"rate_hz must be 0 with it (got {self.rate_hz:g})")
+        self.origin_ns = 0      # stamp of step 0: 0 (sim time), or the episode's wall-clock start
+        self.anchor = 0.0       # monotonic time of step 0 (realtime)
         self.run_dir = Path(p("run_dir")) if p("run_dir") else None
         # authenticated outcomes (mhmr_common.auth): signed, numbered 1, 2, ... per run
         self.outcome_key = auth.read_key_file(p("outcome_key_file")) if p("outcome_key_file") else None
@@ -178,7 +194,7 @@ class WorldNode(TeamNode):
         self._start_run(self.run)
         # the tick only finds timed-out agents and paces --rate; without a rate
         # cap a coarse one spares the lockstep a wake-up every 5 ms
-        self.wall_timer(0.005 if self.rate_hz > 0 else 0.02, self._tick)
+        self.wall_timer(0.005 if self.rate_hz > 0 or self.realtime else 0.02, self._tick)
 
     # ------------------------------------------------------------------ episode lifecycle
     def _start_run(self, run: int) -> None:
@@ -190,7 +206,7 @@ class WorldNode(TeamNode):
         self.odom, self.odom_rejected = {}, Counter()
         self.new_run()
         msg = EpisodeControl(command=EpisodeControl.COMMAND_RESET, run=run, seed=self.seed, config_yaml=dump(self.cfg))
-        msg.header.stamp = sim_stamp(0, self.step_duration_s)
+        msg.header.stamp = sim_stamp(0, self.step_duration_s, time.time_ns() if self.realtime else 0)
         self.control_pub.publish(msg)
         self.get_logger().info(f"run {run}: waiting for {len(self.expected_nodes)} nodes to be ready")
 
@@ -227,14 +243,19 @@ class WorldNode(TeamNode):
         return (all(self.ready.get(node) == self.run for node in self.external_nodes)
                 or time.monotonic() - self.waiting_since > self.startup_timeout_s)
 
+    def _stamp(self, step: int):
+        return sim_stamp(step, self.step_duration_s, self.origin_ns)
+
     def _begin_episode(self) -> None:
         self.world = World(self.cfg, self.seed, self.run)
         self.world.use_reported_poses(self.map_from_odom)
+        if self.realtime:  # the episode's clock starts now, on the wall
+            self.origin_ns, self.anchor = time.time_ns(), time.monotonic()
         self.trust_states = {}
         self.ending_at = None
         self.actions = {}
         self.missed = [0] * len(self.specs)
-        stamp = sim_stamp(0, self.step_duration_s)
+        stamp = self._stamp(0)
         self.pois_pub.publish(convert.world_state_to_msg(self.world.snapshot(), self.specs, stamp))
         self.map_pub.publish(scene.occupancy_grid(self.world.obstacles, self.world.resolution, stamp))
         self._markers_of = None
@@ -252,7 +273,7 @@ class WorldNode(TeamNode):
         """Outcomes of step k-1, then state k (the trust server needs both)."""
         world = self.world
         k = world.step
-        stamp = sim_stamp(k, self.step_duration_s)
+        stamp = self._stamp(k)
         self.clock_pub.publish(Clock(clock=stamp))
         if k > 0:  # step 0 has no previous step to report on
             self.outcomes_pub.publish(self._signed(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp)))
@@ -273,6 +294,9 @@ class WorldNode(TeamNode):
             self._note_trust()
             return
         now = time.monotonic()
+        if self.realtime:  # step k ends on the wall clock, with whatever actions came
+            self.deadline = self.next_step_at = self.anchor + (k + 1) * self.step_duration_s
+            return
         self.deadline = now + self.action_timeout_s
         self.next_step_at = now + (1.0 / self.rate_hz if self.rate_hz > 0 else 0.0)
 
@@ -330,7 +354,7 @@ class WorldNode(TeamNode):
                "terrain": self.cfg["terrain"]["name"], "run": self.run, "seed": self.seed, **metrics}
         msg = EpisodeMetrics(run=self.run, seed=self.seed, model=row["model"], team=row["team"], terrain=row["terrain"],
                              **metrics)
-        msg.header.stamp = sim_stamp(self.world.step, self.step_duration_s)
+        msg.header.stamp = self._stamp(self.world.step)
         msg.header.frame_id = names.MAP_FRAME
         self.metrics_pub.publish(msg)
         if self.run_dir is not None:

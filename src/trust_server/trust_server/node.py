@@ -43,7 +43,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from mhmr_common import auth, convert, names
 from mhmr_common.protocol import NOT_READY
-from mhmr_common.ros_glue import HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.ros_glue import HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import TrustServerCore
@@ -225,7 +225,8 @@ class TrustServerNode(TeamNode):
             k = self.next_step
             if k not in self.states or (k > 0 and k - 1 not in self.outcomes):
                 return
-            state = convert.world_state_from_msg(self.states.pop(k))
+            state_msg = self.states.pop(k)
+            state = convert.world_state_from_msg(state_msg)
             outcomes = convert.outcomes_from_msg(self.outcomes.pop(k - 1)) if k > 0 else ()
             try:
                 self.core.observe(outcomes, state)
@@ -233,7 +234,7 @@ class TrustServerNode(TeamNode):
                 self.get_logger().error(f"step {k}: outcomes rejected: {exc}")
             self.snapshot = state
             self.next_step = k + 1
-            stamp = sim_stamp(k, self.step_duration_s)
+            stamp = state_msg.header.stamp  # the world's time of step k (sim time, or wall time with --realtime)
             n = len(self.specs)
             # serialized once: the checkpoint keeps these bytes, and they are what goes out
             data = serialize_message(convert.trust_state_to_msg(
