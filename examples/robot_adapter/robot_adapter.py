@@ -11,6 +11,11 @@ run --external uav_1`` prints both)::
     ROS_DOMAIN_ID=<id> FASTRTPS_DEFAULT_PROFILES_FILE=config/dds/fastdds_localhost.xml \\
       python3 examples/robot_adapter/robot_adapter.py --ros-args -r __ns:=/uav_1
 
+If the team gives this agent ``pose_source: odom`` (docs/agent_contract.md,
+"Poses from the robot"), the world reads the robot's own ``nav_msgs/Odometry``
+on ``/<agent>/odom``: remap your stack's odometry there (``-r /odom:=/uav_1/odom``
+on the node that publishes it) and set ``map_from_odom`` in the team's config.
+
 The rule it plays is deliberately simple: go to the POI the allocator
 assigned; once within reach, ask ``should_attempt_task`` and PERFORM if the
 trust server agrees (a refusal is reported back, and the task goes to someone
