@@ -61,8 +61,9 @@ from pathlib import Path
 from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, TrustState, WorldState
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from nav_msgs.msg import OccupancyGrid, Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
@@ -72,15 +73,14 @@ from mhmr_common.config import ConfigError, dump
 from mhmr_common.protocol import AGENT_CONTRACT_VERSION, ActionKind, AgentAction
 from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS,
                                   TeamNode, sim_stamp, spin_nodes)
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-#: odometry as robots publish it: best effort matches best-effort and reliable writers alike
-ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.VOLATILE)
 from mhmr_common.team import build_team, external_agents, odom_agents
 
 from . import scene
 from .core import World
+
+#: odometry as robots publish it: best effort matches best-effort and reliable writers alike
+ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 class WorldNode(TeamNode):
