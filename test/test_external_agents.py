@@ -8,6 +8,10 @@ orchestrator does not start, played by processes the test starts itself.
   is refused; uav_1 (our node) joins after step 40 and rejoins at the next step;
   ugv_1 stops after step 60, is marked lost and its task released; the
   episode still ends with metrics.
+- An unruly external uav_1 sends, each step, its action and then a duplicate,
+  one for the next step, one naming another agent, one for another run and
+  one for the step before (and once an unknown action kind): the world counts
+  each by reason, logs the malformed ones, and steps on with the first.
 
 Real processes, this host only, each run on a free ROS domain. No timed
 assertion: waits have generous deadlines and check what happened.
@@ -180,3 +184,85 @@ def test_external_agents_refused_joining_late_and_stopping(tmp_path):
     ignored = re.search(r"actions ignored: (.*)", log)
     assert ignored and "not admitted" in ignored.group(1) and "(uav_1)" in ignored.group(1), log[-3000:]
     assert len(rows) == 1 and (run_dir / "metrics_run0.json").exists()
+
+
+UNRULY = r'''
+import rclpy
+from mhmr_interfaces.msg import AgentAction, AgentView, EpisodeControl, Heartbeat
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+rclpy.init()
+node = rclpy.create_node("agent", namespace="/uav_1")
+latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+beat = node.create_publisher(Heartbeat, "/mhmr/heartbeat", latched)
+act = node.create_publisher(AgentAction, "action", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+state = {"run": None, "started": False}
+
+def on_control(msg):
+    if msg.command == EpisodeControl.COMMAND_RESET:
+        state["run"] = msg.run
+    elif msg.command == EpisodeControl.COMMAND_STOP:
+        raise SystemExit(0)
+
+def ready():
+    if state["run"] is not None and not state["started"] and act.get_subscription_count():
+        beat.publish(Heartbeat(node="/uav_1/agent", run=state["run"], state=Heartbeat.STATE_READY, contract_version=1))
+
+def action(view, **fields):
+    values = dict(run=view.run, step=view.step, agent=view.agent.index, agent_id="uav_1",
+                  action=AgentAction.ACTION_WAIT, poi_id=view.poi_id)
+    values.update(fields)
+    act.publish(AgentAction(**values))
+
+def on_view(view):
+    if view.run != state["run"]:
+        return
+    state["started"] = True
+    k = view.step
+    action(view, action=9 if k == 3 else AgentAction.ACTION_WAIT)   # the one that counts (9: no such kind)
+    action(view)                                                    # duplicate
+    action(view, step=k + 1)                                        # ahead
+    action(view, agent_id="ugv_1")                                  # malformed: not the topic's agent
+    action(view, run=view.run + 1)                                  # another run
+    if k > 0:
+        action(view, step=k - 1)                                    # late
+
+node.create_subscription(EpisodeControl, "/world/episode", on_control, latched)
+node.create_subscription(AgentView, "view", on_view, latched)
+node.create_timer(0.5, ready)
+try:
+    rclpy.spin(node)
+except (SystemExit, KeyboardInterrupt):
+    pass
+'''
+
+
+@pytest.mark.timeout(300)
+def test_late_duplicate_ahead_and_malformed_actions_are_ignored_and_counted(tmp_path):
+    cfg = load_config("2h2r", "ect", {"team": {"external": ["uav_1"]}, "world": {"max_steps": 20}})
+    run_dir = tmp_path / "run"
+    script = tmp_path / "unruly.py"
+    script.write_text(UNRULY)
+    # 10 steps/s: each step stays open a while, so the extra copies meet the step they were sent in
+    with Team(cfg, SEED, 0, 1, "process", rate_hz=10.0, run_dir=run_dir) as team:
+        agent = subprocess.Popen([sys.executable, str(script)], env=team.env, stdin=subprocess.DEVNULL,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        try:
+            rows = team.wait(timeout_s=200)
+        finally:
+            stop_process(agent)
+    assert len(rows) == 1 and int(rows[0]["steps"]) == 20  # the world kept stepping, and finished
+    log = (run_dir / "logs" / "world.log").read_text()
+    ignored = re.search(r"actions ignored: (.*)", log)
+    assert ignored, log[-3000:]
+    counts = {}
+    for part in ignored.group(1).split(", "):
+        reason, count, agent = re.fullmatch(r"(.+) (\d+) \((\w+)\)", part).groups()
+        assert agent == "uav_1", part
+        counts[reason] = int(count)
+    for reason in ("duplicate", "ahead", "malformed", "other run", "late", "unknown action kind"):
+        assert counts.get(reason, 0) >= 1, (reason, ignored.group(1))
+    assert counts["unknown action kind"] == 1
+    assert "it says agent 2 'ugv_1', the topic is agent 2 'uav_1'" in log
+    assert "unknown action 9 (allowed: 0 MOVE, 1 PERFORM, 2 WAIT)" in log
+    assert "uav_1 missed" not in log  # the first action of every step counted
