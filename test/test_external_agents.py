@@ -266,3 +266,15 @@ def test_late_duplicate_ahead_and_malformed_actions_are_ignored_and_counted(tmp_
     assert "it says agent 2 'ugv_1', the topic is agent 2 'uav_1'" in log
     assert "unknown action 9 (allowed: 0 MOVE, 1 PERFORM, 2 WAIT)" in log
     assert "uav_1 missed" not in log  # the first action of every step counted
+
+
+def test_a_recording_does_not_wait_for_external_agents():
+    """With --record, the world waits for the recorder's READY, and the recorder
+    for the publishers it must hear: an external agent's are not among them."""
+    from mhmr_bringup.recorder import recorded_topics
+    cfg = load_config("2h2r", "ect", {"team": {"external": ["uav_1"], "agents": {
+        "uav_1": {"pose_source": "odom", "map_from_odom": [0.0, 0.0, 0.0]}}}})
+    required = {t.name: t.publishers for t in recorded_topics(cfg)}
+    assert required["/uav_1/action"] == 0 and required["/ugv_1/action"] == 1
+    assert required["/uav_1/odom"] == 0
+    assert required["/mhmr/heartbeat"] == 3 + 3  # world, trust server, allocator + the three agents we start

@@ -171,9 +171,11 @@ def test_world_trajectory_follows_accepted_odometry(tmp_path):
     assert len(rows) == 1 and int(rows[0]["steps"]) == STEPS
 
     with open(out, "rb") as stream:
-        states = {msg.step: msg for _, channel, _, msg in
-                  make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
-                  if channel.topic == "/world/state"}
+        decoded = [(channel.topic, msg) for _, channel, _, msg in
+                   make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
+    states = {msg.step: msg for topic, msg in decoded if topic == "/world/state"}
+    # the recorder keeps the robot's own odometry too (best effort: it may miss a sample)
+    assert 0 < sum(topic == "/ugv_1/odom" for topic, _ in decoded) <= STEPS + 1
     assert sorted(states) == list(range(STEPS + 1))
     trajectory = [(states[k + 1].agents[index].position.x, states[k + 1].agents[index].position.y)
                   for k in range(STEPS)]

@@ -41,22 +41,26 @@ DRAIN_S = 1.0
 
 # ----------------------------------------------------------------------------- what is recorded
 
-LATCHED, STEP, SENSOR = "latched", "step", "sensor"
+LATCHED, STEP, SENSOR, ROBOT = "latched", "step", "sensor", "robot"
 
 
 @dataclass(frozen=True)
 class RecordedTopic:
     name: str
     type_name: str          # 'pkg/msg/Type'
-    qos: str                # LATCHED, STEP or SENSOR (the publisher's profile family)
+    qos: str                # LATCHED, STEP, SENSOR or ROBOT (the publisher's profile family)
     publishers: int         # publishers the recorder must have matched before READY
 
 
 def recorded_topics(cfg: dict) -> list[RecordedTopic]:
-    """Every topic of a run of ``cfg`` (SPEC section 8) with its type and publishers."""
-    from mhmr_common.team import build_team
+    """Every topic of a run of ``cfg`` (SPEC section 8) with its type and publishers.
+
+    An external agent's process may start after the episode, or never: the
+    recorder does not wait for its publishers (it records them when they come)."""
+    from mhmr_common.team import build_team, external_agents, odom_agents
     specs = build_team(cfg)
     n = len(specs)
+    external = set(external_agents(cfg))
     topics = [
         RecordedTopic(names.CLOCK, "rosgraph_msgs/msg/Clock", SENSOR, 1),
         RecordedTopic(names.WORLD_STATE, "mhmr_interfaces/msg/WorldState", STEP, 1),
@@ -70,14 +74,16 @@ def recorded_topics(cfg: dict) -> list[RecordedTopic]:
         RecordedTopic(names.MAP, "nav_msgs/msg/OccupancyGrid", LATCHED, 1),
         RecordedTopic(names.POI_MARKERS, "visualization_msgs/msg/MarkerArray", LATCHED, 1),
         RecordedTopic(names.TF, "tf2_msgs/msg/TFMessage", STEP, 1),
-        # world + trust server + allocator + one per agent (+ the recorder's own, not required)
-        RecordedTopic(names.HEARTBEAT, "mhmr_interfaces/msg/Heartbeat", LATCHED, n + 3),
+        # world + trust server + allocator + one per agent we start (+ the recorder's own, not required)
+        RecordedTopic(names.HEARTBEAT, "mhmr_interfaces/msg/Heartbeat", LATCHED, n + 3 - len(external)),
     ]
     for spec in specs:
         topics.append(RecordedTopic(names.agent_topic(spec.name, names.AGENT_POSE), "geometry_msgs/msg/PoseStamped",
                                     SENSOR, 1))
         topics.append(RecordedTopic(names.agent_topic(spec.name, names.AGENT_ACTION), "mhmr_interfaces/msg/AgentAction",
-                                    STEP, 1))
+                                    STEP, 0 if spec.name in external else 1))
+    for name in odom_agents(cfg):
+        topics.append(RecordedTopic(names.agent_topic(name, names.AGENT_ODOM), "nav_msgs/msg/Odometry", ROBOT, 0))
     return topics
 
 
@@ -247,6 +253,9 @@ def _qos(kind: str):
     if kind == STEP:
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(STEP_QOS.depth, 1000),
                           reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    if kind == ROBOT:  # a robot's own data (odometry): best effort hears reliable and best-effort writers
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.VOLATILE)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
