@@ -278,3 +278,19 @@ def test_a_recording_does_not_wait_for_external_agents():
     assert required["/uav_1/action"] == 0 and required["/ugv_1/action"] == 1
     assert required["/uav_1/odom"] == 0
     assert required["/mhmr/heartbeat"] == 3 + 3  # world, trust server, allocator + the three agents we start
+
+
+@pytest.mark.parametrize("layout", ["process", "single"])
+def test_the_orchestrator_starts_no_process_for_external_agents(layout, tmp_path):
+    cfg = load_config("2h2r", "ect", {"team": {"external": ["uav_1", "human_2"]}})
+    team = Team(cfg, SEED, layout=layout, run_dir=tmp_path / "run")
+    try:
+        argvs = [" ".join(child.argv) for child in team.plan()]
+    finally:
+        team.stop()  # nothing started: this only gives the domain back
+    started = " ".join(argvs)
+    assert "__ns:=/uav_1" not in started and "__ns:=/human_2" not in started
+    if layout == "single":
+        assert "agents:=human_1,ugv_1" in started
+    else:
+        assert "__ns:=/human_1" in started and "__ns:=/ugv_1" in started
