@@ -87,7 +87,7 @@ class AgentNode(TeamNode):
                     q = QAgent.q_from_state_dict(before[1]["core"])  # restarted between two runs
             self.run, self.seed = run, seed
             self.core = QAgent(self.cfg, self.spec, seed, run, q)
-            self.acted, self.sent, self.asking, self.unsent = -1, None, None, None
+            self.acted, self.sent, self.asking, self.unsent, self.stamp = -1, None, None, None, None
             self._retry_timer.cancel()
             self.new_run()
             if saved is not None:
