@@ -184,6 +184,8 @@ def test_external_agents_refused_joining_late_and_stopping(tmp_path):
     ignored = re.search(r"actions ignored: (.*)", log)
     assert ignored and "not admitted" in ignored.group(1) and "(uav_1)" in ignored.group(1), log[-3000:]
     assert len(rows) == 1 and (run_dir / "metrics_run0.json").exists()
+    print(f"uav_1 joined (rejoined) at step {joined.group(1)}; ugv_1 stopped after step {stopped_after}, lost by "
+          f"step {lost_step}; {rows[0]['steps']} steps; ignored: {ignored.group(1)}")
 
 
 UNRULY = r'''
