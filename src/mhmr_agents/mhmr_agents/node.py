@@ -29,7 +29,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from mhmr_common import convert, names
 from mhmr_common.protocol import NOT_READY, AgentAction, AttemptDecision
-from mhmr_common.ros_glue import LATCHED_QOS, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.ros_glue import LATCHED_QOS, STATE_READY, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
 from .core import Decision, QAgent
@@ -61,7 +61,8 @@ class AgentNode(TeamNode):
         self.acted = -1                                  # last step we decided on
         self.sent: AgentAction | None = None             # the action we sent for step ``acted``
         self.asking: tuple[Decision, ShouldAttemptTask.Request] | None = None  # awaiting a reply
-        self.early: AgentViewMsg | None = None  # a restarted agent's view may come before the RESET does
+        self.early: AgentViewMsg | None = None
+        self.stamp = None  # header stamp of the last view (sim time, or wall time with --realtime)  # a restarted agent's view may come before the RESET does
         self.readiness_timer(self._announce)
         self._retry_timer = self.wall_timer(RETRY_S, self._retry)  # runs only while a request is out
         self._retry_timer.cancel()
@@ -86,7 +87,7 @@ class AgentNode(TeamNode):
                     q = QAgent.q_from_state_dict(before[1]["core"])  # restarted between two runs
             self.run, self.seed = run, seed
             self.core = QAgent(self.cfg, self.spec, seed, run, q)
-            self.acted, self.sent, self.asking, self.unsent = -1, None, None, None
+            self.acted, self.sent, self.asking, self.unsent, self.stamp = -1, None, None, None, None
             self._retry_timer.cancel()
             self.new_run()
             if saved is not None:
@@ -114,11 +115,15 @@ class AgentNode(TeamNode):
             return
         if msg.run != self.run or msg.step < self.acted:
             return
+        self.stamp = msg.header.stamp  # the world's time of this step: our action carries it
         if msg.step == self.acted:
             # a view we already acted on (the allocator or this agent restarted): say it again
             if self.sent is not None and self.sent.step == self.acted:
                 self._publish(self.sent)
             return
+        if not self.run_started and getattr(self, "_last_ready", None) is None:
+            # a run already under way (this agent started late): the world admits an agent by its READY
+            self.heartbeat(self.run, 0, STATE_READY)
         self.run_started = True
         self.acted = int(msg.step)
         decision = self.core.decide_view(convert.agent_view_from_msg(msg))
@@ -170,8 +175,8 @@ class AgentNode(TeamNode):
             self.unsent = action
             self._flush_timer.reset()
             return
-        self.action_pub.publish(convert.action_to_msg(action, self.run, self.spec.name,
-                                                      sim_stamp(action.step, self.step_duration_s)))
+        stamp = self.stamp if self.stamp is not None else sim_stamp(action.step, self.step_duration_s)
+        self.action_pub.publish(convert.action_to_msg(action, self.run, self.spec.name, stamp))
 
     def _flush(self) -> None:
         if self.unsent is None:

@@ -88,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="ros mode: one process per agent (default) or all agents in one process")
     run.add_argument("--rate", type=_positive_float("--rate"), default=None,
                      help="ros mode: cap on steps per second (default: as fast as the barrier allows)")
+    run.add_argument("--realtime", action="store_true",
+                     help="ros mode: one step every world.step_duration_s of wall time, stamps on the wall clock "
+                          "(for real robots; --rate is for faster-than-real-time runs)")
     run.add_argument("--domain", type=_domain, default=None, help="ros mode: ROS_DOMAIN_ID (default: a free one)")
     run.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
                      help="ros mode: host keeps all DDS traffic on this host (default); subnet lets the team "
@@ -95,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", default=None, help="YAML file overriding any default of config/")
     run.add_argument("--json", action="store_true", help="print metrics as JSON")
     run.add_argument("--run-dir", default=None, help="ros mode: where logs and state go (default: a temp dir)")
+    run.add_argument("--external", type=_list_of(str, "--external"), default=None, metavar="AGENT[,AGENT...]",
+                     help="ros mode: agents played by processes not started here, e.g. uav_1,human_2 "
+                          "(replaces team.external; docs/agent_contract.md)")
     viz_cli.run_options(run)
 
     sweep = sub.add_parser("sweep", help="the paper's experiment: models x teams x runs")
@@ -140,6 +146,13 @@ def cmd_run(args) -> int:
     from mhmr_common.config import load_config
     cfg = load_config(args.team, args.model, overrides)  # validate before starting anything
     viz_cli.check_run_options(args)
+    if args.external is not None:
+        _use_external(cfg, args)
+    if args.realtime and args.mode != "ros":
+        raise UsageError(f"mhmr run: --realtime needs --mode ros (got --mode {args.mode})")
+    if args.realtime and args.rate is not None:
+        raise UsageError(f"mhmr run: --realtime steps every world.step_duration_s = {cfg['world']['step_duration_s']:g} s "
+                         f"of wall time; leave out --rate (got --rate {args.rate:g})")
     if args.mode == "batch" and args.discovery != "host":
         raise UsageError(f"mhmr run: --discovery {args.discovery} needs --mode ros (got --mode batch)")
     if args.first_run + args.runs - 1 > _MAX_KEY:
@@ -171,6 +184,21 @@ def cmd_run(args) -> int:
         raise
     _print_metrics(rows, args.json)
     return 0
+
+
+def _use_external(cfg: dict, args) -> None:
+    """--external: check the names against the team, then put them in the config."""
+    from mhmr_common.config import validate
+    from mhmr_common.team import build_team
+    if args.mode != "ros":
+        raise UsageError(f"mhmr run: --external needs --mode ros (got --mode {args.mode})")
+    allowed = [spec.name for spec in build_team(cfg)]
+    for name in args.external:
+        if name not in allowed:
+            raise UsageError(f"mhmr run: --external: unknown agent {name!r} of team {cfg['team']['name']} "
+                             f"(allowed: {', '.join(allowed)})")
+    cfg["team"]["external"] = list(dict.fromkeys(args.external))
+    validate(cfg)
 
 
 def cmd_sweep(args) -> int:

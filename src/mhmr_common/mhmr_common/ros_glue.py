@@ -28,6 +28,7 @@ from mhmr_interfaces.msg import Heartbeat
 from . import names
 from .checkpoint import Checkpoint, open_checkpoint
 from .config import ConfigError, read_yaml, validate
+from .protocol import AGENT_CONTRACT_VERSION
 
 #: per-step traffic: reliable, deep enough that a slow reader never drops a step
 STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -47,9 +48,10 @@ STATE_STARTING, STATE_READY, STATE_RUNNING, STATE_DONE = (Heartbeat.STATE_STARTI
                                                           Heartbeat.STATE_RUNNING, Heartbeat.STATE_DONE)
 
 
-def sim_stamp(step: int, step_duration_s: float) -> Time:
-    """The stamp of step ``step`` in sim time, computed, never read off a clock."""
-    nanos = int(round(step * step_duration_s * 1e9))
+def sim_stamp(step: int, step_duration_s: float, origin_ns: int = 0) -> Time:
+    """The stamp of step ``step``, computed, never read off a clock: sim time
+    from 0, or from ``origin_ns`` (the wall-clock start of a --realtime episode)."""
+    nanos = origin_ns + int(round(step * step_duration_s * 1e9))
     return Time(sec=nanos // 1_000_000_000, nanosec=nanos % 1_000_000_000)
 
 
@@ -108,7 +110,8 @@ class TeamNode(Node):
         return self.create_timer(period_s, callback, clock=self.wall_clock)
 
     def heartbeat(self, run: int, step: int, state: int) -> None:
-        msg = Heartbeat(node=self.get_fully_qualified_name(), run=run, step=step, state=state)
+        msg = Heartbeat(node=self.get_fully_qualified_name(), run=run, step=step, state=state,
+                        contract_version=AGENT_CONTRACT_VERSION)
         msg.header.stamp = self.get_clock().now().to_msg()
         self._heartbeat.publish(msg)
 

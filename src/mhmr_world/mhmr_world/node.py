@@ -6,10 +6,40 @@ one ``/<agent>/action`` per active agent. An agent silent past
 ``action_timeout_s`` WAITs this step; after ``lost_after`` missed steps in a row
 it is marked lost (its task is then released by the allocator). A lost agent
 that sends an action for the current step again (say, respawned from its
-checkpoint) rejoins from that step.
+checkpoint) rejoins from that step; one that shows it is alive otherwise (a
+late action, a READY) rejoins at the next step, so the world waits for it then.
+
+Agents keep the agent contract (docs/agent_contract.md), ours and external
+ones (``team.external``: processes the orchestrator does not start) alike. An
+agent is admitted to a run by a READY heartbeat carrying the world's
+``AGENT_CONTRACT_VERSION``; a READY with another version is refused in one log
+line and that agent's actions are ignored until a right one comes. Before an
+episode the world waits ``startup_timeout_s`` for every node; the episode then
+starts without external agents still missing (they WAIT, are lost after
+``lost_after`` steps and may join later), never without one of ours. Every
+action that cannot count (late, ahead, duplicate, another run, not admitted)
+is ignored and counted; malformed ones are logged with the reason. The counts
+go to the log at the end of each episode.
+
+An external agent with ``pose_source: odom`` (``team.agents``) reports its
+pose as ``nav_msgs/Odometry`` on ``/<agent>/odom`` in its own odom frame; the
+world maps it with the agent's ``map_from_odom`` (x, y, yaw) and takes the
+latest sample received before the step is applied as the agent's position at
+the end of the step, instead of simulating its motion. A sample the core
+finds unbelievable (``World.check_pose``: NaN, off the map, in an obstacle,
+too fast) is rejected for that step, counted and logged; the agent keeps its
+last accepted pose.
 
 It runs ``runs`` episodes in a row on the same processes: before each it
 latches an EpisodeControl RESET and waits for every node's READY heartbeat.
+
+With ``realtime`` (``mhmr run --realtime``) step k starts at wall time
+t0 + k * ``step_duration_s`` (t0: when the episode starts) and every stamp of
+the run is that wall-clock time, not sim time from 0, so a robot's own data
+and ours line up without ``/clock``. Step k is applied at t0 + (k+1) *
+``step_duration_s`` with the actions that came by then (the rest WAIT and
+count as missed); ``action_timeout_s`` does not apply. ``rate_hz`` is for
+faster-than-real-time runs and cannot be combined with it.
 
 It also reads ``/trust/state``, as any evaluator could, to score the team's
 trust against the truth only it knows (``core.calibration``): every step's
@@ -20,25 +50,37 @@ of its last step (the final outcomes folded in) has come, or after
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
+from collections import Counter
+from functools import partial
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, TrustState, WorldState
+from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
 
 from mhmr_common import auth, convert, names
-from mhmr_common.config import dump
-from mhmr_common.protocol import ActionKind, AgentAction
+from mhmr_common.config import ConfigError, dump
+from mhmr_common.protocol import AGENT_CONTRACT_VERSION, ActionKind, AgentAction
 from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS,
                                   TeamNode, sim_stamp, spin_nodes)
-from mhmr_common.team import build_team
+from mhmr_common.team import build_team, external_agents, odom_agents
 
+from . import scene
 from .core import World
+
+#: odometry as robots publish it: best effort matches best-effort and reliable writers alike
+ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 class WorldNode(TeamNode):
@@ -51,6 +93,8 @@ class WorldNode(TeamNode):
         self.declare_parameter("rate_hz", 0.0, ParameterDescriptor(
             description="cap on steps per second; 0 = as fast as the barrier allows",
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10000.0, step=0.0)]))
+        self.declare_parameter("realtime", False, ParameterDescriptor(
+            description="one step every world.step_duration_s of wall time, stamps on the wall clock"))
         self.declare_parameter("action_timeout_s", 10.0, ParameterDescriptor(
             description="wall time to wait for an agent's action before it WAITs this step",
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)]))
@@ -74,15 +118,27 @@ class WorldNode(TeamNode):
         self.rate_hz, self.action_timeout_s = float(p("rate_hz")), float(p("action_timeout_s"))
         self.lost_after, self.startup_timeout_s = int(p("lost_after")), float(p("startup_timeout_s"))
         self.trust_timeout_s = float(p("trust_timeout_s"))
+        self.realtime = bool(p("realtime"))
+        if self.realtime and self.rate_hz > 0:
+            raise ConfigError(f"world: realtime steps every world.step_duration_s = {self.step_duration_s:g} s; "
+                              f"rate_hz must be 0 with it (got {self.rate_hz:g})")
+        self.origin_ns = 0      # stamp of step 0: 0 (sim time), or the episode's wall-clock start
+        self.anchor = 0.0       # monotonic time of step 0 (realtime)
         self.run_dir = Path(p("run_dir")) if p("run_dir") else None
         # authenticated outcomes (mhmr_common.auth): signed, numbered 1, 2, ... per run
         self.outcome_key = auth.read_key_file(p("outcome_key_file")) if p("outcome_key_file") else None
 
         self.specs = build_team(self.cfg)
         n = len(self.specs)
-        self.expected_nodes = {f"/{s.name}/{names.AGENT_NODE}" for s in self.specs} | {
+        self.external = set(external_agents(self.cfg))
+        #: the node that speaks for each agent (its heartbeat's ``node``)
+        self.agent_nodes = [f"/{s.name}/{names.AGENT_NODE}" for s in self.specs]
+        self.agent_of_node = {node: i for i, node in enumerate(self.agent_nodes)}
+        #: nodes we start: the episode never begins without them
+        self.expected_nodes = {node for s, node in zip(self.specs, self.agent_nodes) if s.name not in self.external} | {
             f"/{names.TRUST_SERVER_NODE}", f"/{names.ALLOCATOR_NODE}"} | {
             n.strip() for n in str(p("extra_ready_nodes")).split(",") if n.strip()}
+        self.external_nodes = {node for s, node in zip(self.specs, self.agent_nodes) if s.name in self.external}
         # with history: a restarted trust server or allocator catches up on what it missed
         self.state_pub = self.create_publisher(WorldState, names.WORLD_STATE, HISTORY_QOS)
         self.outcomes_pub = self.create_publisher(TaskOutcomes, names.TASK_OUTCOMES, HISTORY_QOS)
@@ -90,19 +146,42 @@ class WorldNode(TeamNode):
         self.control_pub = self.create_publisher(EpisodeControl, names.EPISODE_CONTROL, LATCHED_QOS)
         self.metrics_pub = self.create_publisher(EpisodeMetrics, names.EPISODE_METRICS, LATCHED_QOS)
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, 10)
+        # the scene for RViz2 and Foxglove (scene.py): map and POIs latched for late viewers
+        self.map_pub = self.create_publisher(OccupancyGrid, names.MAP, LATCHED_QOS)
+        self.poi_markers_pub = self.create_publisher(MarkerArray, names.POI_MARKERS, LATCHED_QOS)
+        self.tf_pub = self.create_publisher(TFMessage, names.TF, STEP_QOS)
+        self._markers_of: tuple | None = None  # the POI states the last markers showed
         self.pose_pubs = [self.create_publisher(PoseStamped, names.agent_topic(s.name, names.AGENT_POSE), 10)
                           for s in self.specs]
-        for spec in self.specs:
+        for spec in self.specs:  # the topic tells whose action it is; the message must agree
             self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
-                                     self._on_action, STEP_QOS)
+                                     partial(self._on_action, index=spec.index), STEP_QOS)
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
+        index_of = {s.name: s.index for s in self.specs}
+        #: agent index -> map_from_odom (x, y, yaw) of the agents whose pose is their odometry
+        self.map_from_odom = {index_of[name]: transform for name, transform in odom_agents(self.cfg).items()}
+        self.odom: dict[int, Odometry] = {}  # the latest sample of each, until a step takes it
+        self.odom_rejected: Counter = Counter()  # (reason, agent name) -> samples rejected this run
+        for i in self.map_from_odom:
+            self.create_subscription(Odometry, names.agent_topic(self.specs[i].name, names.AGENT_ODOM),
+                                     partial(self._on_odom, index=i), ODOM_QOS)
         self.create_subscription(TrustState, names.TRUST_STATE, self._on_trust, HISTORY_QOS)
         # the trust server and the allocator read state (agents get their views from the
         # allocator); every node reads control; the trust server reads outcomes
         self.exit_publishers = [self.state_pub, self.outcomes_pub, self.metrics_pub, self.control_pub]
-        self.required = [(self.state_pub, 2), (self.control_pub, n + 2), (self.outcomes_pub, 1)]
+        # external agents are not counted: they may come late, and their READY says they matched
+        self.required = [(self.state_pub, 2), (self.control_pub, n - len(self.external) + 2), (self.outcomes_pub, 1)]
 
         self.ready: dict[str, int] = {}
+        #: agents admitted to the current run (a READY with our contract version)
+        self.admitted: set[int] = set()
+        #: node -> contract version of its last refused READY (logged once per version)
+        self.refused: dict[str, int] = {}
+        #: lost agents that showed they are alive: they rejoin at the next step
+        self.rejoining: set[int] = set()
+        #: actions of this run that could not count: (reason, agent name) -> how many
+        self.ignored: Counter = Counter()
+        self._said: set[tuple[str, int]] = set()  # (reason, agent) already logged this run
         self.run = self.first_run
         self.world: World | None = None
         self.trust_states: dict[int, TrustState] = {}   # step -> trust not yet noted (arrived early)
@@ -115,7 +194,7 @@ class WorldNode(TeamNode):
         self._start_run(self.run)
         # the tick only finds timed-out agents and paces --rate; without a rate
         # cap a coarse one spares the lockstep a wake-up every 5 ms
-        self.wall_timer(0.005 if self.rate_hz > 0 else 0.02, self._tick)
+        self.wall_timer(0.005 if self.rate_hz > 0 or self.realtime else 0.02, self._tick)
 
     # ------------------------------------------------------------------ episode lifecycle
     def _start_run(self, run: int) -> None:
@@ -123,29 +202,70 @@ class WorldNode(TeamNode):
         self.world = None
         self.outcome_sequence = 0
         self.waiting_since = time.monotonic()
+        self.admitted, self.rejoining, self.ignored, self._said = set(), set(), Counter(), set()
+        self.odom, self.odom_rejected = {}, Counter()
         self.new_run()
         msg = EpisodeControl(command=EpisodeControl.COMMAND_RESET, run=run, seed=self.seed, config_yaml=dump(self.cfg))
-        msg.header.stamp = sim_stamp(0, self.step_duration_s)
+        msg.header.stamp = sim_stamp(0, self.step_duration_s, time.time_ns() if self.realtime else 0)
         self.control_pub.publish(msg)
         self.get_logger().info(f"run {run}: waiting for {len(self.expected_nodes)} nodes to be ready")
 
     def _on_heartbeat(self, msg: Heartbeat) -> None:
-        if msg.state == STATE_READY:
-            self.ready[msg.node] = msg.run
+        if msg.state != STATE_READY:
+            return
+        agent = self.agent_of_node.get(msg.node)
+        if msg.contract_version != AGENT_CONTRACT_VERSION:
+            if self.refused.get(msg.node) != msg.contract_version:
+                self.get_logger().error(
+                    f"{msg.node} refused: it keeps agent contract version {msg.contract_version}, this world "
+                    f"version {AGENT_CONTRACT_VERSION} (docs/agent_contract.md); not admitted")
+                self.refused[msg.node] = msg.contract_version
+            self.ready.pop(msg.node, None)
+            if agent is not None:
+                self.admitted.discard(agent)
+            return
+        self.refused.pop(msg.node, None)
+        self.ready[msg.node] = msg.run
+        if agent is None or msg.run != self.run or agent in self.admitted:
+            return
+        self.admitted.add(agent)
+        if self.world is not None:
+            self.get_logger().warning(f"{self.specs[agent].name} is READY during run {self.run}: admitted")
+            if self.world.lost[agent]:
+                self.rejoining.add(agent)
 
-    def _all_ready(self) -> bool:
+    def _internal_ready(self) -> bool:
         return (all(self.ready.get(node) == self.run for node in self.expected_nodes)
                 and self.matched(self.required))
 
+    def _externals_waited_for(self) -> bool:
+        """Every external agent is READY, or startup_timeout_s is up (it may join later)."""
+        return (all(self.ready.get(node) == self.run for node in self.external_nodes)
+                or time.monotonic() - self.waiting_since > self.startup_timeout_s)
+
+    def _stamp(self, step: int):
+        return sim_stamp(step, self.step_duration_s, self.origin_ns)
+
     def _begin_episode(self) -> None:
         self.world = World(self.cfg, self.seed, self.run)
+        self.world.use_reported_poses(self.map_from_odom)
+        if self.realtime:  # the episode's clock starts now, on the wall
+            self.origin_ns, self.anchor = time.time_ns(), time.monotonic()
         self.trust_states = {}
         self.ending_at = None
         self.actions = {}
         self.missed = [0] * len(self.specs)
-        stamp = sim_stamp(0, self.step_duration_s)
+        stamp = self._stamp(0)
         self.pois_pub.publish(convert.world_state_to_msg(self.world.snapshot(), self.specs, stamp))
+        self.map_pub.publish(scene.occupancy_grid(self.world.obstacles, self.world.resolution, stamp))
+        self._markers_of = None
         self.heartbeat(self.run, 0, STATE_RUNNING)
+        absent = sorted(s.name for s in self.specs if s.name in self.external and s.index not in self.admitted)
+        if absent:
+            self.get_logger().warning(
+                f"run {self.run}: starting without external {', '.join(absent)} (no READY with contract version "
+                f"{AGENT_CONTRACT_VERSION} after {self.startup_timeout_s:g} s): WAITs until it acts, lost after "
+                f"{self.lost_after} missed steps, joins when it is READY")
         self.get_logger().info(f"run {self.run}: all nodes ready, stepping")
         self._publish_step(())
 
@@ -153,12 +273,13 @@ class WorldNode(TeamNode):
         """Outcomes of step k-1, then state k (the trust server needs both)."""
         world = self.world
         k = world.step
-        stamp = sim_stamp(k, self.step_duration_s)
+        stamp = self._stamp(k)
         self.clock_pub.publish(Clock(clock=stamp))
         if k > 0:  # step 0 has no previous step to report on
             self.outcomes_pub.publish(self._signed(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp)))
         snapshot = world.snapshot()
         self.state_pub.publish(convert.world_state_to_msg(snapshot, self.specs, stamp))
+        self._publish_scene(snapshot, stamp)
         for spec, pub in zip(self.specs, self.pose_pubs):
             if not pub.get_subscription_count():
                 continue  # nobody listens to this agent's pose: skip building it
@@ -173,8 +294,20 @@ class WorldNode(TeamNode):
             self._note_trust()
             return
         now = time.monotonic()
+        if self.realtime:  # step k ends on the wall clock, with whatever actions came
+            self.deadline = self.next_step_at = self.anchor + (k + 1) * self.step_duration_s
+            return
         self.deadline = now + self.action_timeout_s
         self.next_step_at = now + (1.0 / self.rate_hz if self.rate_hz > 0 else 0.0)
+
+    def _publish_scene(self, snapshot, stamp) -> None:
+        """POI markers when a POI changed (always at an episode's start), /tf when someone listens."""
+        shown = tuple(p.done for p in snapshot.pois)
+        if shown != self._markers_of:
+            self.poi_markers_pub.publish(scene.poi_markers(snapshot.pois, stamp, first_of_episode=self._markers_of is None))
+            self._markers_of = shown
+        if self.tf_pub.get_subscription_count():
+            self.tf_pub.publish(scene.agent_transforms(self.specs, self.world.pos, stamp))
 
     def _signed(self, msg: TaskOutcomes) -> TaskOutcomes:
         """Number the message and, with a key, sign it (mhmr_common.auth)."""
@@ -221,7 +354,7 @@ class WorldNode(TeamNode):
                "terrain": self.cfg["terrain"]["name"], "run": self.run, "seed": self.seed, **metrics}
         msg = EpisodeMetrics(run=self.run, seed=self.seed, model=row["model"], team=row["team"], terrain=row["terrain"],
                              **metrics)
-        msg.header.stamp = sim_stamp(self.world.step, self.step_duration_s)
+        msg.header.stamp = self._stamp(self.world.step)
         msg.header.frame_id = names.MAP_FRAME
         self.metrics_pub.publish(msg)
         if self.run_dir is not None:
@@ -231,6 +364,12 @@ class WorldNode(TeamNode):
             os.replace(tmp, path)  # the orchestrator never reads half a file
         self.get_logger().info(f"run {self.run}: done after {self.world.step} steps, "
                                f"success rate {metrics['success_rate']:.2f}")
+        if self.odom_rejected:
+            counts = ", ".join(f"{reason} {count} ({agent})" for (reason, agent), count in sorted(self.odom_rejected.items()))
+            self.get_logger().warning(f"run {self.run}: odometry rejected: {counts}")
+        if self.ignored:
+            counts = ", ".join(f"{reason} {count} ({agent})" for (reason, agent), count in sorted(self.ignored.items()))
+            self.get_logger().warning(f"run {self.run}: actions ignored: {counts}")
         if self.run + 1 < self.first_run + self.runs:
             self._start_run(self.run + 1)
         else:
@@ -243,22 +382,75 @@ class WorldNode(TeamNode):
             self.finish(0)
 
     # ------------------------------------------------------------------ stepping
-    def _on_action(self, msg: AgentActionMsg) -> None:
+    def _ignore(self, reason: str, index: int, detail: str = "") -> None:
+        """Count an action that cannot count; with ``detail`` (a malformed one)
+        also log why, once per reason and agent and run."""
+        self.ignored[(reason, self.specs[index].name)] += 1
+        if detail and (reason, index) not in self._said:
+            self._said.add((reason, index))
+            self.get_logger().warning(f"action on {names.agent_topic(self.specs[index].name, names.AGENT_ACTION)} "
+                                      f"ignored: {detail}")
+
+    def _on_action(self, msg: AgentActionMsg, index: int) -> None:
+        """The checks of docs/agent_contract.md ("What the world does with an action")."""
         world = self.world
-        if world is None or msg.run != self.run or msg.step != world.step or not 0 <= msg.agent < len(self.specs):
-            return  # stale, future or foreign: the barrier only counts this step's actions
-        if msg.agent_id != self.specs[msg.agent].name:
-            self.get_logger().warning(f"action for agent {msg.agent} claims to be {msg.agent_id!r}; ignored")
+        spec = self.specs[index]
+        if world is None:
+            return  # between episodes: nothing to count it against
+        if msg.agent != index or msg.agent_id != spec.name:
+            self._ignore("malformed", index, f"it says agent {msg.agent} {msg.agent_id!r}, the topic is "
+                                             f"agent {index} {spec.name!r}")
             return
-        if world.lost[msg.agent]:
-            world.rejoin(msg.agent)
-            self.missed[msg.agent] = 0
-            self.get_logger().warning(f"{msg.agent_id} is back: rejoins at step {world.step}")
+        if msg.run != self.run:
+            self._ignore("other run", index)
+            return
+        if index not in self.admitted:
+            self._ignore("not admitted", index, f"no READY with agent contract version {AGENT_CONTRACT_VERSION} "
+                                                f"from {self.agent_nodes[index]} in run {self.run}")
+            return
+        if msg.step < world.step:
+            self._ignore("late", index)
+            if world.lost[index] and index not in self.rejoining:
+                self.rejoining.add(index)  # alive after all: wait for it from the next step on
+            return
+        if msg.step > world.step:
+            self._ignore("ahead", index)
+            return
+        if index in self.actions:
+            self._ignore("duplicate", index)  # the first one counts (a restarted agent sends it again)
+            return
+        if world.lost[index]:
+            world.rejoin(index)
+            self.rejoining.discard(index)
+            self.missed[index] = 0
+            self.get_logger().warning(f"{spec.name} is back: rejoins at step {world.step}")
         try:
-            self.actions[msg.agent] = convert.action_from_msg(msg)
+            self.actions[index] = convert.action_from_msg(msg)
         except ValueError:
-            self.get_logger().warning(f"action from {msg.agent_id} has unknown action {msg.action}; treated as WAIT")
+            self._ignore("unknown action kind", index, f"unknown action {msg.action} (allowed: 0 MOVE, 1 PERFORM, "
+                                                       f"2 WAIT); it WAITs this step")
+            self.actions[index] = AgentAction(world.step, index, ActionKind.WAIT, int(world.target[index]))
         self._maybe_apply()
+
+    def _on_odom(self, msg: Odometry, index: int) -> None:
+        self.odom[index] = msg  # only the latest counts: the step takes it when it is applied
+
+    def _take_odometry(self) -> None:
+        """Hand each odom agent's latest sample, in map, to the core for this step."""
+        world = self.world
+        for i, msg in sorted(self.odom.items()):
+            tx, ty, yaw = self.map_from_odom[i]
+            ox, oy = msg.pose.pose.position.x, msg.pose.pose.position.y
+            x = tx + math.cos(yaw) * ox - math.sin(yaw) * oy
+            y = ty + math.sin(yaw) * ox + math.cos(yaw) * oy
+            rejected = world.report_pose(i, x, y)
+            if rejected is not None:
+                reason, detail = rejected
+                name = self.specs[i].name
+                self.odom_rejected[(reason, name)] += 1
+                self.get_logger().warning(f"{name} odometry at step {world.step} rejected, {reason}: {detail}; "
+                                          f"it keeps ({world.pos[i, 0]:.2f}, {world.pos[i, 1]:.2f})")
+        self.odom = {}
 
     def _maybe_apply(self, timed_out: bool = False) -> None:
         world = self.world
@@ -280,14 +472,21 @@ class WorldNode(TeamNode):
                     world.mark_lost(i)
         actions = [self.actions.get(i, AgentAction(k, i, ActionKind.WAIT, int(world.target[i]))) for i in active]
         self.actions = {}
+        self._take_odometry()
         outcomes = world.apply(actions)
+        for i in sorted(self.rejoining):  # in the next snapshot: the allocator assigns it, we wait for it
+            if world.lost[i]:
+                world.rejoin(i)
+                self.missed[i] = 0
+                self.get_logger().warning(f"{self.specs[i].name} is back: rejoins at step {world.step}")
+        self.rejoining = set()
         self._publish_step(outcomes)
 
     def _tick(self) -> None:
         if self.finished.done():
             return
         if self.world is None:
-            if self._all_ready():
+            if self._internal_ready() and self._externals_waited_for():
                 self._begin_episode()
                 return
             missing = [f"READY from {n}" for n in sorted(self.expected_nodes) if self.ready.get(n) != self.run]
