@@ -18,7 +18,7 @@ from mhmr_common import plugins
 from mhmr_common.config import TEAMS_DIR, ConfigError, available
 from mhmr_common.ros_env import DISCOVERY_MODES
 
-from . import argtypes, parts_cli, viz_cli
+from . import argtypes, parts_cli, study_cli, viz_cli
 from .orchestrator import TeamError, Terminated
 
 EXIT_FAILURE = 1
@@ -113,6 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
                        help="ros mode: host (default) or subnet, as for run")
 
+    study_cli.add_parsers(sub)
     viz_cli.add_parsers(sub)
     parts_cli.add_parsers(sub)
     from . import ros_tools
@@ -202,7 +203,8 @@ def _inspect(args) -> int:
     return ros_tools.COMMANDS[args.command](args)
 
 
-COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}, **viz_cli.COMMANDS, **parts_cli.COMMANDS}
+COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}, **viz_cli.COMMANDS, **parts_cli.COMMANDS,
+            **study_cli.COMMANDS}
 
 
 def main(argv: list[str] | None = None) -> int:
