@@ -25,3 +25,8 @@ ect:
   # paper: P is "a performance outcome (reward) in [0, 1]": quality = the world's performance
   # quality P (our default); reward = the task's outcome as a reward, 1 for success, 0 for failure
   performance_signal: quality
+  # Ablation switches (config/studies/ect_ablation.yaml); these defaults are the paper's ECT.
+  facets: three                     # three: competence, reliability, adaptability; single: one trust value
+  adaptive_rate: true               # false: alpha = alpha_base (no consistency boost, no variance penalty)
+  decay: selective                  # selective: eq. ect_decay; none: no decay
+  override: true                    # false: should_attempt_task never refuses

@@ -195,3 +195,52 @@ def test_ect_performance_signal_is_validated():
     from mhmr_common.config import ConfigError
     with pytest.raises(ConfigError, match=r"models.ect.performance_signal must be one of quality, reward \(got 'score'\)"):
         make_model("ect", 1, 1, {"performance_signal": "score"})
+
+
+# ----------------------------------------------------------------------------- ablation switches
+
+def test_ect_single_facet_is_one_value_updated_by_competence():
+    # UAV hazard, complexity 2, P = .9 (success): E = .88, D = .02; three facets would give
+    # reliability its own D_rel = .12; a single value takes D = .02 in all three slots
+    m = make_model("ect", 1, 1, {**W, "facets": "single"})
+    m.observe(outcome(1, 0.9, attribute=1, complexity=2), [0])
+    value = 0.7 + 0.05 * math.tanh(0.04)
+    assert m.facet[1, 1].tolist() == pytest.approx([value] * 3, abs=TOL)
+    assert m.trust(0, 1, m_task(1, 2)) == pytest.approx(value, abs=TOL)
+    # same attribute again: three facets would leave adaptability alone; the single value moves
+    # (history [.9, .9]: variance 0, so alpha .05 and no decay; E from the learnt belief)
+    e2 = m.belief[1, 1] * 1.1
+    m.observe(outcome(1, 0.9, attribute=1, complexity=2), [0])
+    assert m.facet[1, 1].tolist() == pytest.approx([value + 0.05 * math.tanh(2 * (0.9 - e2))] * 3, abs=TOL)
+
+
+def test_ect_fixed_rate_and_no_decay():
+    # history [.9, .3] (var .09): adaptive alpha .05 / 1.36 and decay .98; fixed rate .05; no decay 1
+    seq = [outcome(1, 0.9, attribute=1, complexity=2), outcome(1, 0.3, attribute=1, complexity=1)]
+    models = {name: make_model("ect", 1, 1, {**W, **p}) for name, p in
+              (("paper", {}), ("fixed", {"adaptive_rate": False}), ("nodecay", {"decay": "none"}))}
+    for m in models.values():
+        for o in seq:
+            m.observe(o, [0])
+    comp1 = 0.7 + 0.05 * math.tanh(0.04)
+    d2 = 0.3 - models["paper"].belief[1, 1] * 1.2   # E uses the skill belief after the first success
+    assert models["paper"].facet[1, 1, 0] == pytest.approx((comp1 + 0.05 / 1.36 * math.tanh(2 * d2)) * 0.98, abs=TOL)
+    assert models["fixed"].facet[1, 1, 0] == pytest.approx((comp1 + 0.05 * math.tanh(2 * d2)) * 0.98, abs=TOL)
+    assert models["nodecay"].facet[1, 1, 0] == pytest.approx(comp1 + 0.05 / 1.36 * math.tanh(2 * d2), abs=TOL)
+
+
+def test_ect_without_override_never_refuses():
+    core = ect_core(0.2, override=False)   # far below every threshold
+    snap = snapshot([(50, 50), (50, 50), (90, 90)], step=3, pois=[poi(0, 50, 50, 1, 3)], performing=(2,))
+    d = core.should_attempt(1, 0, 3, snap)
+    assert (d.attempt, d.reason) == (True, "ok")
+    assert ect_core(0.2).should_attempt(1, 0, 3, snap).reason == "trust_below_threshold"
+
+
+@pytest.mark.parametrize("key, value, want", [
+    ("facets", "two", "one of three, single"), ("adaptive_rate", 1, "true or false"),
+    ("decay", "linear", "one of selective, none"), ("override", "no", "true or false")])
+def test_ect_switches_are_validated(key, value, want):
+    from mhmr_common.config import ConfigError
+    with pytest.raises(ConfigError, match=rf"models.ect.{key} must be {want} \(got {value!r}\)"):
+        make_model("ect", 1, 1, {key: value})

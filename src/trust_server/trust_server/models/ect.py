@@ -28,6 +28,18 @@ The paper calls P "a performance outcome (reward) in [0, 1]", which reads two
 ways; ``performance_signal`` picks one: ``quality`` (the default) takes the
 world's performance quality P, ``reward`` the task's outcome as a reward,
 1 for a success and 0 for a failure. P feeds D and the window alike.
+
+Ablation switches (``config/studies/ect_ablation.yaml``), each default being
+the model above exactly:
+
+* ``facets: single`` keeps one trust value per (agent, attribute) instead of
+  three facets: it is updated with D = P - E on every outcome (the competence
+  rule) and T is that value;
+* ``adaptive_rate: false`` uses alpha_base as the learning rate (no
+  consistency boost, no variance penalty);
+* ``decay: none`` drops the selective decay (ect_decay);
+* ``override: false`` makes should_attempt_task accept every task (the
+  allocator still ranks by trust).
 """
 from __future__ import annotations
 
@@ -40,7 +52,7 @@ from mhmr_common.config import ConfigError
 from mhmr_common.protocol import AttemptDecision, TaskOutcome, WorldSnapshot
 
 from .base import PooledView, TaskInfo, TrustModel
-from .params import Choice, Number
+from .params import Choice, Flag, Number
 
 FACETS: tuple[str, ...] = ("competence", "reliability", "adaptability")
 PROB = Number(0.0, 1.0)
@@ -61,6 +73,10 @@ class ECT(TrustModel):
         "threshold_base": PROB, "threshold_per_complexity": Number(-1.0, 1.0),
         "better_margin": NONNEG, "horizon_s": Number(0.0, lo_open=True), "switch_cost": PROB,
         "performance_signal": Choice(("quality", "reward")),
+        "facets": Choice(("three", "single"), default="three"),
+        "adaptive_rate": Flag(default=True),
+        "decay": Choice(("selective", "none"), default="selective"),
+        "override": Flag(default=True),
     }
 
     def __init__(self, params, team):
@@ -72,6 +88,7 @@ class ECT(TrustModel):
                               f"(got {sum(weights):g})")
         self.weights = np.array(weights, dtype=float)
         self.reward_signal = p["performance_signal"] == "reward"
+        self.single_facet = p["facets"] == "single"
         n = len(team.agents)
         self.facet = np.full((n, 3, len(FACETS)), float(p["initial_facet"]))   # [agent, attribute, facet]
         self.belief = np.array(team.base_skills, dtype=float).reshape(n, 3)
@@ -120,15 +137,19 @@ class ECT(TrustModel):
         p = self.params
         consistent = len(history) >= p["window"] and all(v > p["consistent_reward"] for v in history)
         variance = float(np.var(history))        # population variance; 0 for a single P
-        alpha_dyn = p["alpha_base"] * (1.0 + p["kappa_cons"] * consistent) / (1.0 + p["var_scale"] * variance)
+        if p["adaptive_rate"]:
+            alpha_dyn = p["alpha_base"] * (1.0 + p["kappa_cons"] * consistent) / (1.0 + p["var_scale"] * variance)
+        else:
+            alpha_dyn = p["alpha_base"]
         consistency = max(0.0, 1.0 - math.sqrt(variance) / p["std_ref"])
         return alpha_dyn, consistency
 
     def _update_facet(self, value: float, d: float, alpha_dyn: float, consistency: float) -> float:
         p = self.params
         value += alpha_dyn * math.tanh(p["beta"] * d)
-        delta = p["delta_confirm"] if d >= 0 else p["delta_disconfirm"]
-        value *= 1.0 - p["gamma0"] * (1.0 - consistency) * delta
+        if p["decay"] == "selective":
+            delta = p["delta_confirm"] if d >= 0 else p["delta_disconfirm"]
+            value *= 1.0 - p["gamma0"] * (1.0 - consistency) * delta
         return min(1.0, max(0.0, value))
 
     def observe(self, outcome: TaskOutcome, observers: Sequence[int]) -> None:
@@ -142,7 +163,13 @@ class ECT(TrustModel):
             hist.append(perf)
             del hist[:-self.params["window"]]
             alpha_dyn, consistency = self._rates(hist)
-            diffs = (perf - e, (1.0 if outcome.success else 0.0) - e, perf - e if previous != j else None)
+            if self.single_facet:
+                # one value, kept in all three facet slots so T (weights summing to 1) is that value
+                value = self._update_facet(float(self.facet[a, j, 0]), perf - e, alpha_dyn, consistency)
+                self.facet[a, j, :] = value
+                diffs: tuple = ()
+            else:
+                diffs = (perf - e, (1.0 if outcome.success else 0.0) - e, perf - e if previous != j else None)
             for f, d in enumerate(diffs):
                 if d is not None:
                     self.facet[a, j, f] = self._update_facet(float(self.facet[a, j, f]), d, alpha_dyn, consistency)
@@ -175,6 +202,8 @@ class ECT(TrustModel):
         p = self.params
         trust = pooled.pooled_trust(agent, task)
         threshold = self.threshold(task.complexity)
+        if not p["override"]:
+            return AttemptDecision(True, trust, threshold, "ok")
         if trust < threshold:                                        # (i)
             return AttemptDecision(False, trust, threshold, "trust_below_threshold")
         poi = next(q for q in snapshot.pois if q.id == poi_id)

@@ -1,6 +1,6 @@
 """Declared model parameters and their one-line validation errors.
 
-Each model lists its parameters as ``PARAMS = {name: Number(...) | Choice(...)}``
+Each model lists its parameters as ``PARAMS = {name: Number(...) | Choice(...) | Flag(...)}``
 (a plugin adds ``default=``); the registry (``models.create_model``) checks a
 config section against it, so a
 bad value reads e.g. ``config: models.ect.alpha_base must be a number in
@@ -67,7 +67,22 @@ class Choice:
         return isinstance(value, str) and value in self.choices
 
 
-def check_params(model: str, params: Any, spec: dict[str, Number | Choice]) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Flag:
+    """A boolean switch (e.g. ECT's ``adaptive_rate``). YAML's true/false
+    only: 0/1 or "yes" strings are refused, so a typo cannot flip a switch."""
+
+    #: as Number.default: what the parameter is when the config does not set it
+    default: bool | None = None
+
+    def describe(self) -> str:
+        return "true or false"
+
+    def ok(self, value: Any) -> bool:
+        return isinstance(value, bool)
+
+
+def check_params(model: str, params: Any, spec: dict[str, Number | Choice | Flag]) -> dict[str, Any]:
     """Return ``params`` as a plain dict, or raise ConfigError naming the first problem."""
     where = f"models.{model}"
     if params is None:
