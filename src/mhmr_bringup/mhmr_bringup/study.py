@@ -187,7 +187,7 @@ def connect_dask(address: str):
         raise ConfigError("study: --engine dask needs the 'distributed' package "
                           "(pip install -r requirements.txt)") from None
     try:
-        return Client(address, timeout="10s", set_as_default=False)
+        return Client(address, timeout="10s")
     except (OSError, TimeoutError) as exc:
         raise ConfigError(f"study: --address {address}: cannot reach a Dask scheduler ({exc})") from None
 
