@@ -40,7 +40,8 @@ def paired(a: dict[int, Any], b: dict[int, Any], confidence: float = 0.95,
     y = np.array([float(b[r]) for r in runs])
     d = x - y
     n = int(d.size)
-    out = {"n_pairs": n, "diff": float(d.mean()) if n else NAN, "diff_ci_low": NAN, "diff_ci_high": NAN,
+    # fsum: differences that cancel exactly give a mean of exactly 0, not 1e-18
+    out = {"n_pairs": n, "diff": math.fsum(d) / n if n else NAN, "diff_ci_low": NAN, "diff_ci_high": NAN,
            "dz": NAN, "p_paired": NAN}
     if n < 2:
         return out
