@@ -241,3 +241,13 @@ def test_paired_difference_and_ci():
     assert result["diff_ci_low"] == pytest.approx(7 / 6 - half) and result["diff_ci_high"] == pytest.approx(7 / 6 + half)
     constant = paired({0: 1.0, 1: 1.0}, {0: 0.0, 1: 0.0}, alternative="greater")
     assert constant["p_paired"] == 0.0 and constant["dz"] == math.inf
+
+
+def test_dask_engine_options_are_checked_before_anything(tmp_path):
+    spec = write_spec(tmp_path / "s.yaml", SMALL)
+    out = tmp_path / "out"
+    proc = mhmr("study", "run", str(spec), "--out", str(out), "--engine", "dask", check=False)
+    assert proc.returncode == 2 and "--engine dask needs --address" in proc.stderr
+    proc = mhmr("study", "run", str(spec), "--out", str(out), "--address", "tcp://127.0.0.1:1", check=False)
+    assert proc.returncode == 2 and "--address needs --engine dask" in proc.stderr
+    assert not out.exists()
