@@ -4,7 +4,7 @@
     python bench/batch_sweep.py                      # the full default sweep (after `source scripts/env.sh`)
     python bench/batch_sweep.py --runs 10 --teams 2h2r,5h5r --jobs 2
 
-For every team it runs ``mhmr_bringup.batch.run_sweep`` over all the
+For every team it runs ``mhmr_lab.batch.run_sweep`` over all the
 experiment's models (figures and progress bar off, output to a temporary
 folder) twice: with ``--jobs`` workers (default: all cores) and with one, and
 prints per team and in total the wall time, episodes/s, agent-steps/s (the sum
@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from mhmr_bringup.batch import run_sweep
+from mhmr_lab.batch import run_sweep
 from mhmr_common.config import ConfigError, load_config
 
 

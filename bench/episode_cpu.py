@@ -4,7 +4,7 @@
     python bench/episode_cpu.py                       # after `source scripts/env.sh`
     python bench/episode_cpu.py --runs 5 --repeats 5 --teams 10h10r --models ect
 
-Runs ``mhmr_bringup.episode.run_episode`` in this process for every model and
+Runs ``mhmr_lab.episode.run_episode`` in this process for every model and
 runs 0..R-1, ``--repeats`` times, and prints per team the median (and each
 repeat's) CPU time per episode. CPU time (``time.process_time``) rather than
 wall time, so that other work on the machine disturbs it little. Configs are
@@ -16,7 +16,7 @@ import argparse
 import statistics
 import time
 
-from mhmr_bringup.episode import run_episode
+from mhmr_lab.episode import run_episode
 from mhmr_common.config import load_config
 
 

@@ -56,7 +56,7 @@ SHARED_VIEWS = "/allocator/views"
 def _messages(team: str, tiny: bool):
     """Specs and the step's real messages (state, outcomes, trust, views);
     with ``tiny``, empty ones of the same types."""
-    from mhmr_bringup.episode import Episode
+    from mhmr_lab.episode import Episode
     from mhmr_common import convert
     from mhmr_common.config import load_config
     from mhmr_common.protocol import agent_view

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import pytest
 
-from mhmr_bringup.episode import run_episode
+from mhmr_lab.episode import run_episode
 from mhmr_bringup.orchestrator import Team
 from mhmr_common import ros_env
 from mhmr_common.config import ConfigError, load_config

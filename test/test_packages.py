@@ -10,7 +10,9 @@ from catkin_pkg.package import parse_package
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(p.parent for p in (REPO / "src").glob("*/package.xml"))
 EXPECTED = {"mhmr_interfaces", "mhmr_common", "mhmr_world", "mhmr_agents", "trust_server",
-            "allocator", "mhmr_bringup"}
+            "allocator", "mhmr_bringup", "mhmr_lab"}
+#: packages with no ROS in them: the shared core and the experiment side (SPEC section 2)
+ROS_FREE = {"mhmr_common", "mhmr_lab"}
 
 
 def test_all_packages_present():
@@ -31,7 +33,7 @@ def test_package_xml_is_valid_format_3(pkg):
         assert (pkg / pkg.name / "__init__.py").is_file()
         assert f"$base/lib/{pkg.name}" in (pkg / "setup.cfg").read_text()
         deps = {d.name for d in package.exec_depends}
-        if pkg.name != "mhmr_common":
+        if pkg.name not in ROS_FREE:
             assert {"rclpy", "mhmr_interfaces", "mhmr_common"} <= deps
     else:
         assert build_type == "ament_cmake"

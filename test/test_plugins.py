@@ -98,7 +98,7 @@ def test_a_checkpoint_of_the_plugin_restores_exactly(env, run_python):
     proc = run_python("""
         import json
         import numpy as np
-        from mhmr_bringup.episode import Episode
+        from mhmr_lab.episode import Episode
         from mhmr_common.config import load_config
         from trust_server.core import TrustServerCore
 
@@ -169,7 +169,7 @@ def test_a_killed_trust_server_resumes_the_plugin_from_its_checkpoint(plugin_in_
     import os
     import signal
 
-    from mhmr_bringup.episode import run_episode
+    from mhmr_lab.episode import run_episode
     from mhmr_bringup.orchestrator import Team
     from mhmr_common.config import load_config
     from test_restart import EPISODE_TIMEOUT_S, KILL_AFTER_STEP, WORLD_PARAMS, asking_step, trust_checkpoint_step, \

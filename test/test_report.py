@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from mhmr_bringup.report import build_report, markdown_to_html
+from mhmr_lab.report import build_report, markdown_to_html
 from mhmr_common.config import ConfigError
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -29,7 +29,7 @@ MODELS, TEAM, RUNS = ["notrust", "ect"], "2h2r", 2
 
 @pytest.fixture(scope="module")
 def sweep_dir(tmp_path_factory):
-    from mhmr_bringup.batch import run_sweep
+    from mhmr_lab.batch import run_sweep
     out = tmp_path_factory.mktemp("sweep")
     run_sweep(MODELS, [TEAM], RUNS, 0, out, jobs=1, progress=False, figures=True)
     return out

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from mhmr_bringup.episode import Episode, run_episode
+from mhmr_lab.episode import Episode, run_episode
 from mhmr_bringup.orchestrator import Team, TeamError
 from mhmr_common import names
 from mhmr_common.checkpoint import Checkpoint

@@ -15,7 +15,7 @@ import re
 
 import pytest
 
-from mhmr_bringup.episode import run_episode
+from mhmr_lab.episode import run_episode
 from mhmr_bringup.orchestrator import Team
 from mhmr_common.config import load_config
 from mhmr_common.ros_env import child_environment

@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from mhmr_bringup.episode import run_episode
+from mhmr_lab.episode import run_episode
 from mhmr_bringup.orchestrator import Team
 from mhmr_common.config import MODEL_NAMES, load_config
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-from mhmr_bringup.episode import run_episode
+from mhmr_lab.episode import run_episode
 from mhmr_common.config import load_config
 from mhmr_common.ros_env import child_environment, free_domain_id, release_domain_id
 

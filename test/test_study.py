@@ -219,7 +219,7 @@ claims:
 
 
 def test_holm_and_bh_adjust_as_defined():
-    from mhmr_bringup.claims import benjamini_hochberg, holm
+    from mhmr_lab.claims import benjamini_hochberg, holm
     ps = [0.01, 0.04, 0.03, float("nan"), 0.005]
     # sorted 0.005, 0.01, 0.03, 0.04 (m=4): 4x, 3x, 2x, 1x, each at least the previous
     assert holm(ps)[:3] == pytest.approx([0.03, 0.06, 0.06]) and holm(ps)[4] == pytest.approx(0.02)
@@ -230,7 +230,7 @@ def test_holm_and_bh_adjust_as_defined():
 
 
 def test_paired_difference_and_ci():
-    from mhmr_bringup.claims import paired
+    from mhmr_lab.claims import paired
     a = {0: 1.0, 1: 2.0, 2: 4.0, 3: None}
     b = {0: 0.5, 1: 1.0, 2: 2.0, 3: 1.0}
     result = paired(a, b)          # diffs 0.5, 1, 2 (run 3 has no pair)

@@ -3,7 +3,7 @@
 <package format="3">
   <name>mhmr_bringup</name>
   <version>0.1.0</version>
-  <description>mhmr bring-up: the mhmr command line (run a team as ROS 2 processes, batch and ROS sweeps, reports, inspection tools) and the in-process batch engine.</description>
+  <description>mhmr bring-up: the mhmr command line (run a team as ROS 2 processes, batch and ROS sweeps and studies, reports, inspection tools); the experiment side lives in mhmr_lab.</description>
   <maintainer email="mhmr@example.com">mhmr developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -14,6 +14,7 @@
   <exec_depend>mhmr_agents</exec_depend>
   <exec_depend>trust_server</exec_depend>
   <exec_depend>allocator</exec_depend>
+  <exec_depend>mhmr_lab</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -136,7 +136,7 @@ def _print_metrics(result_rows: list[dict], as_json: bool) -> None:
 
 
 def cmd_run(args) -> int:
-    from .batch import load_overrides
+    from mhmr_lab.batch import load_overrides
     overrides = load_overrides(args.config)
     from mhmr_common.config import load_config
     cfg = load_config(args.team, args.model, overrides)  # validate before starting anything
@@ -145,10 +145,10 @@ def cmd_run(args) -> int:
         raise UsageError(f"mhmr run: --discovery {args.discovery} needs --mode ros (got --mode batch)")
     if args.first_run + args.runs - 1 > _MAX_KEY:
         raise UsageError(f"mhmr run: --run + --runs - 1 must be <= {_MAX_KEY} (got {args.first_run + args.runs - 1})")
-    from .batch import check_episode_setup
+    from mhmr_lab.batch import check_episode_setup
     check_episode_setup(cfg, args.seed, args.first_run)
     if args.mode == "batch":
-        from .episode import run_episode
+        from mhmr_lab.episode import run_episode
         rows = []
         q_tables = None
         try:
@@ -176,7 +176,7 @@ def cmd_run(args) -> int:
 
 def cmd_sweep(args) -> int:
     from mhmr_common.config import load_config
-    from .batch import load_overrides, run_sweep
+    from mhmr_lab.batch import load_overrides, run_sweep
     overrides = load_overrides(args.config)
     experiment = load_config(overrides=overrides)["experiment"]
     models = args.models or experiment["models"]

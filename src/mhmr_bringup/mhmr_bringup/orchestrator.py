@@ -371,7 +371,7 @@ def run_sweep_ros(models: list[str], teams: list[str], runs: int, seed: int, out
     from mhmr_common.config import load_config
     from tqdm import tqdm
 
-    from .batch import prepare_sweep, write_sweep_outputs
+    from mhmr_lab.batch import prepare_sweep, write_sweep_outputs
 
     base = prepare_sweep(models, teams, overrides, out)
     cells = [(team, model) for team in teams for model in models]

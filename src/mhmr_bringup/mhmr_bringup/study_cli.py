@@ -41,8 +41,8 @@ def add_parsers(sub) -> None:
 
 
 def _study_of(folder: Path):
-    from .study import read_manifest
-    from .study_spec import load_study
+    from mhmr_lab.study import read_manifest
+    from mhmr_lab.study_spec import load_study
     if read_manifest(folder) is None or not (folder / "study.yaml").is_file():
         raise ConfigError(f"study: {folder} holds no study (want the --out folder of `mhmr study run`)")
     study = load_study(folder / "study.yaml")
@@ -53,8 +53,8 @@ def _study_of(folder: Path):
 
 
 def cmd_study(args) -> int:
-    from .study import run_study, status
-    from .study_spec import load_study
+    from mhmr_lab.study import run_study, status
+    from mhmr_lab.study_spec import load_study
     if args.study_command == "run":
         if args.engine == "dask" and not args.address:
             raise ConfigError("mhmr study run: --engine dask needs --address tcp://HOST:PORT")
@@ -62,7 +62,7 @@ def cmd_study(args) -> int:
             raise ConfigError("mhmr study run: --address needs --engine dask")
         study = load_study(args.spec, args.overrides)
         if args.dry_run:
-            from .study import dry_run
+            from mhmr_lab.study import dry_run
             print(dry_run(study))
             return 0
         out = Path(args.out)
@@ -79,7 +79,7 @@ def cmd_study(args) -> int:
               f"{state['episodes'] - state['episodes_done']} left; chunks {state['chunks_done']}/{state['chunks']}; "
               f"engine {state['engine']}; {'merged' if state['merged'] else 'not merged yet'}")
         return 0
-    from .study_report import build_report
+    from mhmr_lab.study_report import build_report
     path = build_report(_study_of(folder), folder, figures=not args.no_figures)
     print(f"wrote {path}")
     return 0

@@ -112,7 +112,7 @@ def _replay(args) -> int:
 
 
 def _report(args) -> int:
-    from .report import cmd_report
+    from mhmr_lab.report import cmd_report
     return cmd_report(args)
 
 

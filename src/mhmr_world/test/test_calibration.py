@@ -86,7 +86,7 @@ def test_no_trust_noted_gives_nan_with_reasons():
 
 @pytest.mark.parametrize("model", ["notrust", "ect", "guo_yang"])
 def test_batch_episode_scores_its_trust(model):
-    from mhmr_bringup.batch import single_episode
+    from mhmr_lab.batch import single_episode
     m = single_episode("2h2r", model, seed=0, run=0).metrics
     assert m["attempts"] > 0
     assert 0.0 <= m["trust_calibration_error"] <= 1.0

@@ -4,8 +4,8 @@ from __future__ import annotations
 import matplotlib.image as mpimg
 import numpy as np
 
-from mhmr_bringup import plots
-from mhmr_bringup.stats import summarize
+from mhmr_lab import plots
+from mhmr_lab.stats import summarize
 from mhmr_common.protocol import AgentSpec, Poi
 
 

@@ -6,7 +6,7 @@ import warnings
 
 import pytest
 
-from mhmr_bringup.stats import (ID_COLUMNS, METRIC_NAMES, compare, describe, read_per_run_csv, summarize,
+from mhmr_lab.stats import (ID_COLUMNS, METRIC_NAMES, compare, describe, read_per_run_csv, summarize,
                                 write_per_run_csv, write_summary_csv, write_summary_markdown)
 
 

@@ -5,8 +5,8 @@ import json
 
 import pytest
 
-from mhmr_bringup import ect_drivers
-from mhmr_bringup.batch import single_episode
+from mhmr_lab import ect_drivers
+from mhmr_lab.batch import single_episode
 
 
 @pytest.mark.parametrize("signal", ["quality", "reward"])

@@ -1,8 +1,8 @@
 """What drives ECT: how often its expectations are confirmed, and why it refuses.
 
-    python -m mhmr_bringup.ect_drivers                        # after `source scripts/env.sh`
-    python -m mhmr_bringup.ect_drivers --runs 50 --signal reward --json
-    python -m mhmr_bringup.ect_drivers --compare results/quality results/reward
+    python -m mhmr_lab.ect_drivers                        # after `source scripts/env.sh`
+    python -m mhmr_lab.ect_drivers --runs 50 --signal reward --json
+    python -m mhmr_lab.ect_drivers --compare results/quality results/reward
 
 Runs ECT episodes in-process (the batch engine's cores, unchanged) and, for
 every directly observed outcome, records what ECT's update saw (SPEC 6.7):
