@@ -268,3 +268,26 @@ def test_chunk_order_does_not_change_results(reference, tmp_path):
     run_local(study, order, 1, lambda chunk, rows: write_chunk(out, chunk, rows))
     write_results(study, out, figures=False)
     assert (out / "per_run.csv").read_bytes() == expected
+
+
+def test_report_of_a_study_with_variants_and_axes_out_of_alphabetical_order(tmp_path):
+    spec = write_spec(tmp_path / "v.yaml", """
+grid:
+  world.max_steps: [80, 40]
+  model: [notrust, ect]
+fixed: {team: 2h2r}
+variants:
+  zeta: {}
+  alpha: {world.performance_noise_sd: 0.2}
+runs: 2
+metrics: [success_rate]
+""")
+    out = tmp_path / "out"
+    mhmr("study", "run", str(spec), "--out", str(out), "--jobs", "1", "--no-progress", "--no-figures")
+    before = (out / "per_run.csv").read_bytes()
+    header = before.decode().splitlines()[0].split(",")
+    assert header[-2:] == ["world.max_steps", "variant"]
+    first = [line.split(",")[-2:] for line in before.decode().splitlines()[1:]][::2]
+    assert first[:2] == [["80", "zeta"], ["80", "alpha"]]
+    mhmr("study", "report", str(out), "--no-figures")
+    assert (out / "per_run.csv").read_bytes() == before and (out / "report.html").is_file()

@@ -138,9 +138,10 @@ def prepare_folder(study: Study, out: Path, force: bool, engine: str) -> dict:
         "episodes": len(study.cells) * study.runs,
     }
     _write_atomic_text(out / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    from mhmr_common.config import dump
+    # in design order, not sorted: the order of grid axes and variants is the order of the cells
+    import yaml
     _write_atomic_text(out / "study.yaml", "# The resolved spec of this study (command-line overrides applied).\n"
-                       + dump(study.resolved()))
+                       + yaml.safe_dump(study.resolved(), sort_keys=False, default_flow_style=False))
     return manifest
 
 
