@@ -18,7 +18,7 @@ from mhmr_common import plugins
 from mhmr_common.config import TEAMS_DIR, ConfigError, available
 from mhmr_common.ros_env import DISCOVERY_MODES
 
-from . import argtypes, parts_cli, viz_cli
+from . import argtypes, parts_cli, study_cli, viz_cli
 from .orchestrator import TeamError, Terminated
 
 EXIT_FAILURE = 1
@@ -119,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
                        help="ros mode: host (default) or subnet, as for run")
 
+    study_cli.add_parsers(sub)
     viz_cli.add_parsers(sub)
     parts_cli.add_parsers(sub)
     from . import ros_tools
@@ -141,7 +142,7 @@ def _print_metrics(result_rows: list[dict], as_json: bool) -> None:
 
 
 def cmd_run(args) -> int:
-    from .batch import load_overrides
+    from mhmr_lab.batch import load_overrides
     overrides = load_overrides(args.config)
     from mhmr_common.config import load_config
     cfg = load_config(args.team, args.model, overrides)  # validate before starting anything
@@ -157,10 +158,10 @@ def cmd_run(args) -> int:
         raise UsageError(f"mhmr run: --discovery {args.discovery} needs --mode ros (got --mode batch)")
     if args.first_run + args.runs - 1 > _MAX_KEY:
         raise UsageError(f"mhmr run: --run + --runs - 1 must be <= {_MAX_KEY} (got {args.first_run + args.runs - 1})")
-    from .batch import check_episode_setup
+    from mhmr_lab.batch import check_episode_setup
     check_episode_setup(cfg, args.seed, args.first_run)
     if args.mode == "batch":
-        from .episode import run_episode
+        from mhmr_lab.episode import run_episode
         rows = []
         q_tables = None
         try:
@@ -203,7 +204,7 @@ def _use_external(cfg: dict, args) -> None:
 
 def cmd_sweep(args) -> int:
     from mhmr_common.config import load_config
-    from .batch import load_overrides, run_sweep
+    from mhmr_lab.batch import load_overrides, run_sweep
     overrides = load_overrides(args.config)
     experiment = load_config(overrides=overrides)["experiment"]
     models = args.models or experiment["models"]
@@ -230,7 +231,8 @@ def _inspect(args) -> int:
     return ros_tools.COMMANDS[args.command](args)
 
 
-COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}, **viz_cli.COMMANDS, **parts_cli.COMMANDS}
+COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, **{name: _inspect for name in ("topics", "nodes", "echo", "hz", "call")}, **viz_cli.COMMANDS, **parts_cli.COMMANDS,
+            **study_cli.COMMANDS}
 
 
 def main(argv: list[str] | None = None) -> int:
