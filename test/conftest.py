@@ -78,13 +78,24 @@ def clean_shared_memory():
     _ros_env.clean_dead_shared_memory()
 
 
+def _fresh_env(domain_id: int) -> dict:
+    """The child environment of ``domain_id``, after removing the shared-memory
+    files of dead processes: tests reuse the lowest free domain one after the
+    other, and the port files a SIGKILLed participant of an earlier test left
+    on it can keep a new participant with the same id from being discovered
+    (seen as one probe of the sixty-node discovery test never found)."""
+    _ros_env.clean_dead_shared_memory()
+    env = _ros_env.child_environment(domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
 @pytest.fixture
 def ros_env():
     """Env dict (os.environ + ros_environment()) on a fresh, reserved ROS domain."""
     domain_id = _ros_env.free_domain_id()
     try:
-        env = _ros_env.child_environment(domain_id)
-        env["PYTHONUNBUFFERED"] = "1"
+        env = _fresh_env(domain_id)
         yield env
     finally:
         _ros_env.release_domain_id(domain_id)
@@ -98,9 +109,7 @@ def ros_env_factory():
     def make() -> dict:
         domain_id = _ros_env.free_domain_id()
         held.append(domain_id)
-        env = _ros_env.child_environment(domain_id)
-        env["PYTHONUNBUFFERED"] = "1"
-        return env
+        return _fresh_env(domain_id)
 
     yield make
     for domain_id in held:
