@@ -234,9 +234,15 @@ def build_report(out: str | Path, trust_figures: bool = True, team: str | None =
                     "</figcaption></figure>")
     body += ["<h2>Configuration</h2>", "<p>The exact <code>config.yaml</code> of this sweep.</p>",
              f"<pre>{html.escape(config_text)}</pre>"]
+    return write_page(out, f"mhmr sweep report: {', '.join(map(str, info['teams']))}", body)
+
+
+def write_page(out: Path, title: str, body: list[str]) -> Path:
+    """``out/report.html``: a self-contained page of ``body`` (HTML pieces),
+    written atomically so a reader never sees half a page."""
     page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-            f"<title>mhmr sweep report: {html.escape(', '.join(map(str, info['teams'])))}</title>\n"
+            f"<title>{html.escape(title)}</title>\n"
             f"<style>{_STYLE}</style>\n</head>\n<body>\n" + "\n".join(body) + "\n</body>\n</html>\n")
     path = out / REPORT_NAME
     tmp = path.with_name(f".{path.name}.tmp")

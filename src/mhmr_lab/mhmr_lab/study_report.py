@@ -102,11 +102,4 @@ def build_report(study: Study, out: Path, figures: bool = True) -> Path:
                     f'alt="{html.escape(path.stem)}"><figcaption><code>figures/{html.escape(path.name)}</code>'
                     "</figcaption></figure>")
     body += ["<h2>Spec</h2>", f"<pre>{html.escape((out / 'study.yaml').read_text())}</pre>"]
-    page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            f"<title>mhmr study report: {html.escape(study.path.name)}</title>\n"
-            f"<style>{sweep_report._STYLE}</style>\n</head>\n<body>\n" + "\n".join(body) + "\n</body>\n</html>\n")
-    path = out / REPORT_NAME
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(page, encoding="utf-8")
-    tmp.replace(path)
-    return path
+    return sweep_report.write_page(out, f"mhmr study report: {study.path.name}", body)

@@ -171,10 +171,6 @@ class World:
         calibration, _ = self.calibration.metrics(self.skills)
         return {**self.counters.metrics(self.step), **calibration}
 
-    def metric_notes(self) -> dict[str, str]:
-        """Why a metric is NaN, for the metrics that say (e.g. a constant trust)."""
-        return self.calibration.metrics(self.skills)[1]
-
     # ------------------------------------------------------------------ faults
     def mark_lost(self, agent: int) -> None:
         """A silent agent the world gave up on: its performance is abandoned."""
