@@ -83,7 +83,7 @@ def _fresh_env(domain_id: int) -> dict:
     files of dead processes: tests reuse the lowest free domain one after the
     other, and the port files a SIGKILLed participant of an earlier test left
     on it can keep a new participant with the same id from being discovered
-    (seen as one probe of the sixty-node discovery test never found)."""
+    (seen as one probe of the many-node discovery test never found)."""
     _ros_env.clean_dead_shared_memory()
     env = _ros_env.child_environment(domain_id)
     env["PYTHONUNBUFFERED"] = "1"

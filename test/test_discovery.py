@@ -60,11 +60,13 @@ def _observe(spawn, wait_for_line, env, want, timeout, linger=0.0):
 
 
 @pytest.mark.timeout(420)
-def test_sixty_node_processes_on_one_domain_are_all_discovered(ros_env, spawn, line_waiter):
-    count = 60
+def test_more_than_a_hundred_node_processes_on_one_domain_are_all_discovered(ros_env, spawn, line_waiter):
+    # past 100: Fast DDS tries 100 participant ids by default for a free discovery port,
+    # so without the profile's mutation_tries the 101st process on a domain is never seen
+    count = 110
     names = [f"probe_{i:03d}" for i in range(count)]
     t0 = time.monotonic()
-    probes = {name: spawn(NODE, name, env=ros_env, capture=False) for name in names}  # no pipes: 60 chatty children
+    probes = {name: spawn(NODE, name, env=ros_env, capture=False) for name in names}  # no pipes: 110 chatty children
     spawned = time.monotonic() - t0
     result = _observe(spawn, line_waiter, ros_env, names, timeout=180.0)
     elapsed = time.monotonic() - t0
@@ -99,7 +101,7 @@ def test_runs_on_different_domains_do_not_see_each_other(ros_env_factory, spawn,
 
 @pytest.mark.timeout(120)
 def test_node_sockets_stay_on_loopback(ros_env, spawn, line_waiter):
-    """With the shipped profile, a node binds UDP only to 127.0.0.1 (SHM for the rest)."""
+    """With the shipped profile, a node binds UDP only to 127.0.0.1."""
     import psutil
 
     node = spawn(NODE, "hygiene_probe", "/hygiene/chatter", env=ros_env, capture=False)

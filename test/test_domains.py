@@ -111,6 +111,8 @@ def test_profile_keeps_traffic_on_loopback():
     assert [e.text for e in root.iterfind(".//f:interfaceWhiteList/f:address", ns)] == ["127.0.0.1"]
     assert root.find(".//f:useBuiltinTransports", ns).text == "false"
     assert int(root.find(".//f:maxInitialPeersRange", ns).text) >= 120
-    assert {e.text for e in root.iterfind(".//f:transport_descriptor/f:type", ns)} == {"SHM", "UDPv4"}
+    assert {e.text for e in root.iterfind(".//f:transport_descriptor/f:type", ns)} == {"UDPv4"}
+    # every id that is probed can also be taken (Fast DDS's default stops at 100)
+    assert int(root.find(".//f:mutation_tries", ns).text) >= int(root.find(".//f:maxInitialPeersRange", ns).text)
     for tag in ("initialPeersList", "metatrafficUnicastLocatorList"):
         assert [e.text for e in root.iterfind(f".//f:{tag}//f:address", ns)] == ["127.0.0.1"]

@@ -140,9 +140,10 @@ def test_killed_node_is_restarted_and_the_episode_is_unchanged(target, tmp_path,
         log = team.child(target).log_path.read_text(errors="replace")
         assert team.child(target).popen is not victim
     assert team.respawns == {target: 1}
-    # SIGKILL leaves the victim's shared memory behind; the orchestrator cleans it up
+    # SIGKILL leaves the victim's shared memory (if a profile gives it any) behind; the
+    # orchestrator cleans it up
     left = sorted(name for name in segments if os.path.exists(f"/dev/shm/{name}"))
-    assert segments and not left, f"{len(left)} of {len(segments)} shared-memory segments left: {left}"
+    assert not left, f"{len(left)} of {len(segments)} shared-memory segments left: {left}"
     assert "--- respawned after signal SIGKILL (1 of 5)" in log
     if target == "trust_server":
         assert "resumed from the checkpoint of step" in log, log

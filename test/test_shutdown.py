@@ -118,8 +118,9 @@ def test_signal_stops_every_process_and_leaves_no_shared_memory(sig, code, tmp_p
                  "'stepping' in world.log", proc)
         team = processes_of(run_dir)
         assert len(team) >= 8, team             # mhmr run + world, trust server, allocator, 4 agents
+        # the host profile has no shared-memory transport, so Fast DDS maps none; should a
+        # future profile (or Fast DDS) map some, they must be gone after the stop as well
         segments = shm_segments_mapped_by(team)
-        assert segments, "the team's processes map no Fast DDS shared-memory segment?"
 
         proc.send_signal(sig)
         try:

@@ -2,9 +2,13 @@
 <!--
   mhmr Fast DDS profile (Fast DDS 2.14): keep discovery and data on this host.
 
-  - Shared memory for data between processes on this host, plus UDPv4 bound to the
-    loopback interface only (interfaceWhiteList 127.0.0.1); the builtin transports
-    (which would bind every interface) are off.
+  - UDPv4 bound to the loopback interface only (interfaceWhiteList 127.0.0.1); the
+    builtin transports (which would bind every interface) are off. No shared memory:
+    with 100 processes starting at once its port files, guarded by a 2 s lock, were
+    left half made (RTPS_TRANSPORT_SHM "open_and_lock_file failed") and whole parts of
+    the team never saw each other, while the same team over loopback UDP was ready in
+    seconds. Loopback UDP also cost no more CPU per step on a 10H-10R team (measured
+    side by side: 40 vs 42-50 ms of the team's CPU per step), see bench/README.md.
   - Discovery by unicast to 127.0.0.1 as the initial peer. maxInitialPeersRange is
     raised from its default (4) so that participant ids 0..119 on this host are
     probed: teams of 100+ agent processes on one domain are discovered in seconds.
@@ -19,10 +23,6 @@
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <transport_descriptors>
-      <transport_descriptor>
-        <transport_id>mhmr_shm</transport_id>
-        <type>SHM</type>
-      </transport_descriptor>
       <transport_descriptor>
         <transport_id>mhmr_udp_loopback</transport_id>
         <type>UDPv4</type>
@@ -43,6 +43,10 @@
               </udpv4>
             </locator>
           </initialPeersList>
+          <!-- a participant whose well-known port is taken tries the next participant id's,
+               this many times: the default (100) left the 101st process of a domain without a
+               discovery port, so a 100-agent team was never discovered. 120 = the ids probed. -->
+          <mutation_tries>120</mutation_tries>
           <metatrafficUnicastLocatorList>
             <locator>
               <udpv4>
@@ -53,7 +57,6 @@
         </builtin>
         <useBuiltinTransports>false</useBuiltinTransports>
         <userTransports>
-          <transport_id>mhmr_shm</transport_id>
           <transport_id>mhmr_udp_loopback</transport_id>
         </userTransports>
       </rtps>

@@ -133,7 +133,7 @@ def ros_environment(domain_id: int, hosts: str = "localhost", discovery: str = "
     """The environment variables a child ROS process of a run needs.
 
     ``hosts='localhost'`` (the default) keeps discovery and data on this host with the
-    shipped Fast DDS profile (SHM + UDPv4 on 127.0.0.1, 127.0.0.1 as initial peer);
+    shipped Fast DDS profile (UDPv4 on 127.0.0.1, 127.0.0.1 as initial peer);
     ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is then left unset (see below).
     Any other value is a comma- or semicolon-separated list of hosts to span; they are
     passed as ``ROS_STATIC_PEERS`` with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, the
