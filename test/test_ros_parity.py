@@ -3,7 +3,8 @@
 This is the main test of the distributed system (SPEC section 2). Every one of
 the seven models on 2H-2R and one on 5H-5R run as real processes, in both
 layouts, and must reproduce the in-process episode to the last bit. One case
-runs two episodes on the same processes, which checks the reset between runs.
+runs two episodes on the same processes, which checks the reset between runs;
+one puts three agents in each agent process (``--agents-per-process 3``).
 """
 from __future__ import annotations
 
@@ -25,8 +26,10 @@ def batch_rows(team: str, model: str, runs: int, overrides: dict | None = None) 
 
 
 def ros_rows(team: str, model: str, layout: str, runs: int, run_dir, overrides: dict | None = None) -> list[dict]:
+    """``layout`` is process, single or process:N (N agents per agent process)."""
     cfg = load_config(team, model, overrides)
-    with Team(cfg, SEED, 0, runs, layout, run_dir=run_dir) as t:
+    layout, _, per_process = layout.partition(":")
+    with Team(cfg, SEED, 0, runs, layout, run_dir=run_dir, agents_per_process=int(per_process or 1)) as t:
         return t.wait(timeout_s=EPISODE_TIMEOUT_S * runs)
 
 
@@ -40,7 +43,7 @@ def assert_identical(ros: dict, batch: dict) -> None:
 
 CASES = [("2h2r", model, layout, 1) for model in MODEL_NAMES for layout in ("process", "single")]
 CASES[CASES.index(("2h2r", "ect", "process", 1))] = ("2h2r", "ect", "process", 2)
-CASES += [("5h5r", "ect", "process", 1), ("5h5r", "ect", "single", 1)]
+CASES += [("5h5r", "ect", "process:3", 1), ("5h5r", "ect", "single", 1)]
 
 
 @pytest.mark.timeout(600)

@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--runs", type=_int_in_range(1, _MAX_RUNS, "--runs"), default=1)
     run.add_argument("--layout", choices=("process", "single"), default="process",
                      help="ros mode: one process per agent (default) or all agents in one process")
+    run.add_argument("--agents-per-process", type=_int_at_least(1, "--agents-per-process"), default=1, metavar="N",
+                     help="ros mode, process layout: N agents share each agent process (default 1); for teams "
+                          "past the 120 DDS participants that host-only discovery reaches")
     run.add_argument("--rate", type=_positive_float("--rate"), default=None,
                      help="ros mode: cap on steps per second (default: as fast as the barrier allows)")
     run.add_argument("--realtime", action="store_true",
@@ -116,6 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--no-progress", action="store_true")
     sweep.add_argument("--layout", choices=("process", "single"), default="process",
                        help="ros mode: one process per agent (default) or all agents in one process")
+    sweep.add_argument("--agents-per-process", type=_int_at_least(1, "--agents-per-process"), default=1,
+                       metavar="N", help="ros mode, process layout: N agents share each agent process (default 1)")
     sweep.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
                        help="ros mode: host (default) or subnet, as for run")
 
@@ -217,7 +222,8 @@ def cmd_sweep(args) -> int:
     if args.mode == "ros":
         from .orchestrator import run_sweep_ros
         run_sweep_ros(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress,
-                      figures=not args.no_figures, layout=args.layout, discovery=args.discovery)
+                      figures=not args.no_figures, layout=args.layout, discovery=args.discovery,
+                      agents_per_process=args.agents_per_process)
     else:
         run_sweep(models, teams, runs, seed, out, args.jobs, overrides, progress=not args.no_progress,
                   figures=not args.no_figures)

@@ -41,8 +41,8 @@ from pathlib import Path
 
 from mhmr_common.auth import new_key_file
 from mhmr_common.config import ConfigError, config_dir, dump
-from mhmr_common.ros_env import (DISCOVERY_MODES, child_environment, clean_dead_shared_memory, free_domain_id,
-                                  release_domain_id)
+from mhmr_common.ros_env import (DISCOVERY_MODES, MAX_PARTICIPANTS_PER_DOMAIN, child_environment,
+                                  clean_dead_shared_memory, free_domain_id, release_domain_id)
 from mhmr_common.team import build_team, external_agents
 
 #: after SIGINT, and again after SIGTERM, before the next signal
@@ -114,12 +114,17 @@ class Team:
     max_respawns: int = 5
     #: child name -> how often it was restarted
     respawns: dict[str, int] = field(default_factory=dict)
+    #: process layout: agents that share one process (and one DDS participant)
+    agents_per_process: int = 1
 
     def __post_init__(self):
         if self.layout not in ("process", "single"):
             raise ConfigError(f"--layout must be one of process, single (got {self.layout!r})")
         if self.discovery not in DISCOVERY_MODES:
             raise ConfigError(f"--discovery must be one of {', '.join(DISCOVERY_MODES)} (got {self.discovery!r})")
+        if not isinstance(self.agents_per_process, int) or self.agents_per_process < 1:
+            raise ConfigError(f"--agents-per-process must be an integer >= 1 (got {self.agents_per_process!r})")
+        self._check_participants()
         self._own_domain = self.domain is None
         self.domain = free_domain_id() if self.domain is None else self.domain
         self.run_dir = Path(self.run_dir) if self.run_dir else Path(tempfile.mkdtemp(prefix="mhmr-run-"))
@@ -136,6 +141,31 @@ class Team:
         self.env.setdefault("PYTHONUNBUFFERED", "1")
 
     # ------------------------------------------------------------------ processes
+    def agent_groups(self) -> list[list[str]]:
+        """The agents we start, one list per process (external agents are not ours)."""
+        external = set(external_agents(self.cfg))
+        ours = [s.name for s in build_team(self.cfg) if s.name not in external]
+        size = len(ours) if self.layout == "single" else self.agents_per_process
+        return [ours[i:i + size] for i in range(0, len(ours), max(1, size))]
+
+    def participants(self) -> int:
+        """DDS participants the team puts on its domain: one per process we start
+        (world, trust server, allocator, agent processes, extra children)."""
+        return 3 + len(self.agent_groups()) + len(self.extra_children)
+
+    def _check_participants(self) -> None:
+        """Refuse, before anything starts, a team that host-only discovery cannot
+        see whole: its profile probes participant ids 0..119 of the domain, so
+        the 121st process would never be discovered and the team never gets READY."""
+        if self.discovery != "host" or (count := self.participants()) <= MAX_PARTICIPANTS_PER_DOMAIN:
+            return
+        agents = sum(map(len, self.agent_groups()))
+        fit = -(-agents // (MAX_PARTICIPANTS_PER_DOMAIN - 3 - len(self.extra_children)))
+        raise ConfigError(
+            f"team: {agents} agent processes make {count} DDS participants, more than the "
+            f"{MAX_PARTICIPANTS_PER_DOMAIN} per domain that host-only discovery reaches; use --layout single "
+            f"(every agent in one process) or --agents-per-process {max(2, fit)} or more")
+
     def _ros_args(self, params: dict, params_file: str | None = None, remaps: dict | None = None,
                   log_level: str = "warn") -> list[str]:
         args = ["--ros-args", "--log-level", log_level]
@@ -168,16 +198,18 @@ class Team:
             Child("allocator", self._python("allocator.node", self._ros_args(state)),
                   logs / "allocator.log", restartable=True),
         ]
-        external = set(external_agents(self.cfg))
-        specs = [s for s in build_team(self.cfg) if s.name not in external]
-        if self.layout == "single" and specs:  # none when every agent is external
+        groups = self.agent_groups()
+        for k, group in enumerate(groups, start=1):
+            if len(group) == 1 and self.layout == "process":
+                children.append(Child(group[0], self._python(
+                    "mhmr_agents.node", self._ros_args(state, remaps={"__ns": f"/{group[0]}"})),
+                    logs / f"{group[0]}.log", restartable=True))
+                continue
+            # several agents, one process: main_single runs them on one executor
+            name = "agents" if self.layout == "single" else f"agents_{k}"
             argv = [sys.executable, "-c", "from mhmr_agents.node import main_single; main_single()",
-                    *self._ros_args({"agents": ",".join(s.name for s in specs), **state})]
-            children.append(Child("agents", argv, logs / "agents.log", restartable=True))
-        else:
-            children += [Child(s.name, self._python("mhmr_agents.node",
-                                                    self._ros_args(state, remaps={"__ns": f"/{s.name}"})),
-                               logs / f"{s.name}.log", restartable=True) for s in specs]
+                    *self._ros_args({"agents": ",".join(group), **state})]
+            children.append(Child(name, argv, logs / f"{name}.log", restartable=True))
         children += [Child(name, [*argv, *self._ros_args({})], logs / f"{name}.log")
                      for name, argv, _ in self.extra_children]
         return children
@@ -355,9 +387,13 @@ def run_team(cfg: dict, args) -> list[dict]:
     try:
         team = Team(cfg, args.seed, args.first_run, args.runs, args.layout, args.rate or 0.0, args.domain,
                     args.run_dir, world_params={"realtime": True} if getattr(args, "realtime", False) else {},
-                    extra_children=extra_children_for(args, cfg), discovery=args.discovery)
-        print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
-              f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
+                    extra_children=extra_children_for(args, cfg), discovery=args.discovery,
+                    agents_per_process=getattr(args, "agents_per_process", 1))
+        t = cfg["team"]  # the name is the base team; --config may resize it
+        print(f"mhmr: team {t['name']} ({t['humans']} humans, {t['robots']} robots: {len(build_team(cfg))} agents), "
+              f"model {cfg['trust']['model']}, ROS_DOMAIN_ID={team.domain}, layout {args.layout}"
+              f"{f' ({team.agents_per_process} agents per process)' if team.agents_per_process > 1 else ''}, "
+              f"{len(team.agent_groups())} agent processes, logs in {team.run_dir / 'logs'}", file=sys.stderr)
         from .external import describe_external
         for line in describe_external(team):
             print(line, file=sys.stderr)
@@ -371,7 +407,7 @@ def run_team(cfg: dict, args) -> list[dict]:
 
 def run_sweep_ros(models: list[str], teams: list[str], runs: int, seed: int, out: Path, jobs: int,
                   overrides: dict | None = None, progress: bool = True, figures: bool = True,
-                  layout: str = "process", discovery: str = "host") -> list[dict]:
+                  layout: str = "process", discovery: str = "host", agents_per_process: int = 1) -> list[dict]:
     """``mhmr sweep --mode ros``: each (model, team) cell is one team of ROS
     processes that runs all its episodes (reset between them, not relaunched);
     up to ``jobs`` cells run at once, each on its own free domain. Writes the
@@ -390,7 +426,8 @@ def run_sweep_ros(models: list[str], teams: list[str], runs: int, seed: int, out
 
     def run_cell(team: str, model: str) -> list[dict]:
         cfg = load_config(team, model, overrides)
-        with Team(cfg, seed, 0, runs, layout, run_dir=run_root / f"{team}_{model}", discovery=discovery) as t:
+        with Team(cfg, seed, 0, runs, layout, run_dir=run_root / f"{team}_{model}", discovery=discovery,
+                  agents_per_process=agents_per_process) as t:
             return t.wait(on_episode=lambda _row: bar.update(1))
 
     rows: list[dict] = []
