@@ -13,7 +13,8 @@ from a real episode advanced 30 steps, so the sizes are the real ones. Per step:
   ``/trust/state``;
 - allocator (``use_sim_time``): on state k and trust k, publishes the 20
   ``/<agent>/view`` messages;
-- agents (``use_sim_time``): answer their view with their action.
+- agents (not on sim time: the view's stamp is the step's time, as for the
+  real agent nodes): answer their view with their action.
 
 No core runs, nothing is converted, nothing is checkpointed: what is left is
 what rclpy and Fast DDS cost to move these messages along these four hops. Any
@@ -25,7 +26,8 @@ Variants (``--variants``) take one thing out at a time, to show what each
 costs and what a different interface would buy:
 
 - ``spec``: as above, what the SPEC and our design ask for;
-- ``no_clock``: no node uses sim time, so nobody subscribes to ``/clock``;
+- ``no_clock``: no node uses sim time, so nobody subscribes to ``/clock``
+  (in ``spec`` the trust server and the allocator do);
 - ``shared_views``: the allocator sends one message on one topic that every
   agent reads (a ``Float64MultiArray`` of 16 numbers per agent, the size of a
   compact struct-of-arrays view), instead of one ``AgentView`` per agent;
@@ -94,6 +96,7 @@ def _role(role: str, team: str, steps: int, agents: list[str], variant: str) -> 
 
     from mhmr_common import names
     from mhmr_common.ros_glue import HISTORY_QOS, LATCHED_QOS, STEP_QOS, sim_stamp
+    from mhmr_agents.node import AGENT_NODE_OPTIONS
 
     clock_on = "no_clock" not in variant
     shared = "shared_views" in variant
@@ -115,7 +118,7 @@ def _role(role: str, team: str, steps: int, agents: list[str], variant: str) -> 
         node.create_subscription(TrustState, names.TRUST_STATE, lambda m: None, HISTORY_QOS)
         executor.add_node(node)
         while (any(s.get_publisher_count() < 1 for s in subs) or state_pub.get_subscription_count() < 2
-               or clock.get_subscription_count() < (len(specs) + 2 if clock_on else 0)):
+               or clock.get_subscription_count() < (2 if clock_on else 0)):
             executor.spin_once(timeout_sec=0.05)
         time.sleep(2.0)  # the allocator's views and the trust state match their readers too
         start = time.monotonic()
@@ -170,7 +173,7 @@ def _role(role: str, team: str, steps: int, agents: list[str], variant: str) -> 
     else:
         index = {s.name: s.index for s in specs}
         for name in agents:
-            node = rclpy.create_node(names.AGENT_NODE, namespace=f"/{name}", parameter_overrides=sim_time)
+            node = rclpy.create_node(names.AGENT_NODE, namespace=f"/{name}", **AGENT_NODE_OPTIONS)
             action = AgentAction(run=0, agent=index[name], agent_id=name)
             pub = node.create_publisher(AgentAction, names.AGENT_ACTION, STEP_QOS)
 

@@ -26,10 +26,11 @@ from mhmr_interfaces.msg import AgentView as AgentViewMsg
 from mhmr_interfaces.msg import EpisodeControl
 from mhmr_interfaces.srv import ShouldAttemptTask
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.parameter import Parameter
 
 from mhmr_common import convert, names
 from mhmr_common.protocol import NOT_READY, AgentAction, AttemptDecision
-from mhmr_common.ros_glue import LATCHED_QOS, STATE_READY, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
+from mhmr_common.ros_glue import LATCHED_QOS, STATE_READY, STEP_QOS, TeamNode, sim_stamp, spin_nodes
 from mhmr_common.team import build_team
 
 from .core import Decision, QAgent
@@ -38,11 +39,22 @@ from .core import Decision, QAgent
 RETRY_S = 1.0
 
 
+#: No parameter or type-description services on agent nodes: their parameters are
+#: set once at start, and those 14 DDS endpoints per agent are what every other
+#: participant of the domain has to discover (1,400 for a 100-agent team, most of
+#: the discovery traffic that starting one took). The world, trust server and
+#: allocator keep theirs.
+AGENT_NODE_OPTIONS = {"start_parameter_services": False,
+                      "parameter_overrides": [Parameter("start_type_description_service", value=False)]}
+
+
 class AgentNode(TeamNode):
     def __init__(self, agent_id: str | None = None, **kwargs):
         namespace = f"/{agent_id}" if agent_id else ""
-        super().__init__(names.AGENT_NODE, namespace=namespace, **kwargs)
-        use_sim_time(self)
+        super().__init__(names.AGENT_NODE, namespace=namespace, **{**AGENT_NODE_OPTIONS, **kwargs})
+        # Not on /clock: the view's stamp is the step's time (as the agent contract tells
+        # external agents), and a /clock subscription per agent was a delivery per agent
+        # and step that nothing read.
         self.specs = build_team(self.cfg)
         by_name = {s.name: s for s in self.specs}
         name = self.get_namespace().strip("/")
@@ -99,6 +111,10 @@ class AgentNode(TeamNode):
             early, self.early = self.early, None
             if early is not None and early.run == run:
                 self._on_view(early)
+
+    def heartbeat_stamp(self):
+        """The time of the last step we saw (sim time, or wall time with --realtime)."""
+        return self.stamp if self.stamp is not None else sim_stamp(0, self.step_duration_s)
 
     def _announce(self) -> None:
         """READY once our action reaches the world and the trust server answers."""

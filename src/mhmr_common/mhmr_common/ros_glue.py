@@ -112,8 +112,12 @@ class TeamNode(Node):
     def heartbeat(self, run: int, step: int, state: int) -> None:
         msg = Heartbeat(node=self.get_fully_qualified_name(), run=run, step=step, state=state,
                         contract_version=AGENT_CONTRACT_VERSION)
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self.heartbeat_stamp()
         self._heartbeat.publish(msg)
+
+    def heartbeat_stamp(self) -> Time:
+        """The node's time: sim time for nodes on /clock (override for those not)."""
+        return self.get_clock().now().to_msg()
 
     @staticmethod
     def matched(requirements: Iterable[tuple[object, int]]) -> bool:
@@ -136,12 +140,23 @@ class TeamNode(Node):
         without checkpoints or without a save of that run."""
         return None if self.checkpoint is None else self.checkpoint.load(run)
 
-    def readiness_timer(self, announce: Callable[[], None], period_s: float = 0.05) -> None:
-        """Poll ``announce`` (which calls report_readiness) until the run starts.
-        The timer stops once the run's first state arrived and starts again on
-        the next RESET: 20 processes waking 20 times a second each for nothing
-        cost the lockstep CPU it needs."""
-        self._readiness_timer = self.wall_timer(period_s, announce)
+    #: readiness polls every READY_POLL_FIRST_S at first, each wait 1.25x longer, at most
+    #: READY_POLL_MAX_S: a small team is READY within ~0.1 s, while 100 waiting agent
+    #: processes polling 20 times a second each took the CPU discovery needed (measured:
+    #: ~2% of a core per agent process, the world never saw its team)
+    READY_POLL_FIRST_S, READY_POLL_GROWTH, READY_POLL_MAX_S = 0.05, 1.25, 0.5
+
+    def readiness_timer(self, announce: Callable[[], None]) -> None:
+        """Poll ``announce`` (which calls report_readiness) until the run starts,
+        ever less often while it waits. The timer stops once the run's first
+        state arrived and starts again, fast, on the next RESET."""
+        def poll():
+            announce()
+            timer = self._readiness_timer
+            if not timer.is_canceled():
+                timer.timer_period_ns = min(int(timer.timer_period_ns * self.READY_POLL_GROWTH),
+                                            int(self.READY_POLL_MAX_S * 1e9))
+        self._readiness_timer = self.wall_timer(self.READY_POLL_FIRST_S, poll)
 
     def hold_until_reset(self, handler: Callable, sample) -> None:
         """Keep a sample that came before this process's first RESET. A
@@ -162,7 +177,8 @@ class TeamNode(Node):
         self._last_ready = None
         self._waiting_since = None
         self._said_why = False
-        if self._readiness_timer is not None and self._readiness_timer.is_canceled():
+        if self._readiness_timer is not None:
+            self._readiness_timer.timer_period_ns = int(self.READY_POLL_FIRST_S * 1e9)
             self._readiness_timer.reset()
 
     def report_readiness(self, run: int | None, missing: list[str]) -> None:
