@@ -5,11 +5,14 @@ Ground agents plan on the grid with 8-connected moves that never cut an
 obstacle's corner; UAVs fly straight. Because every ground agent heads for one
 of a handful of POIs, we run one Dijkstra per POI (scipy's C implementation)
 at episode start and keep its predecessor tree: the next cell toward a POI is a
-table lookup, so re-planning after a retarget costs nothing.
+table lookup, so re-planning after a retarget costs nothing. A planner is a pure function of
+(grid, resolution, goals) and never changes after it is built, so episodes on
+the same map (the models of one run) share one (``shared_planner``).
 """
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 from scipy import ndimage
@@ -88,6 +91,7 @@ class GridPlanner:
         goal_cells = [self._index(*cell_of(x, y, resolution, n)) for x, y in goals.values()]
         # the graph is symmetric, so a tree rooted at the goal gives every cell its next step toward it
         _, self._pred = dijkstra(graph, directed=True, indices=goal_cells, return_predecessors=True)
+        self._pred.setflags(write=False)  # a planner may be shared (shared_planner): nobody may change it
         self._row_of_goal = {gid: i for i, gid in enumerate(self.goal_ids)}
 
     def _index(self, row: int, col: int) -> int:
@@ -102,3 +106,25 @@ class GridPlanner:
             return None
         r, c = divmod(nxt, self.cells)
         return ((c + 0.5) * self.resolution, (r + 0.5) * self.resolution)
+
+
+#: planners built lately, by (grid, resolution, goals); see shared_planner
+_PLANNERS: OrderedDict[tuple, GridPlanner] = OrderedDict()
+_PLANNERS_KEPT = 8
+
+
+def shared_planner(blocked: np.ndarray, resolution: float, goals: dict[int, tuple[float, float]]) -> GridPlanner:
+    """``GridPlanner(blocked, resolution, goals)``, or the one built before for
+    the same grid, resolution and goals: the same paths, without the Dijkstra
+    runs. (A batch sweep runs every model on the same map of a run; the last
+    few planners are kept.)"""
+    key = (blocked.shape, blocked.tobytes(), float(resolution), tuple((gid, float(x), float(y)) for gid, (x, y) in goals.items()))
+    planner = _PLANNERS.get(key)
+    if planner is None:
+        planner = GridPlanner(blocked.copy(), resolution, goals)
+        _PLANNERS[key] = planner
+        while len(_PLANNERS) > _PLANNERS_KEPT:
+            _PLANNERS.popitem(last=False)
+    else:
+        _PLANNERS.move_to_end(key)
+    return planner

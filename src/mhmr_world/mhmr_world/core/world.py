@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from operator import attrgetter
 from typing import Sequence
 
 import numpy as np
@@ -19,10 +20,13 @@ from mhmr_common.team import base_skills, build_team, task_difficulty
 
 from .calibration import TrustCalibration
 from .metrics import EpisodeCounters
-from .terrain import GridPlanner, cell_of, make_obstacles
+from .terrain import cell_of, make_obstacles, shared_planner
 
 # set-up draws, each from its own generator so adding one never shifts another
 _SETUP_OBSTACLES, _SETUP_POIS, _SETUP_STARTS, _SETUP_SKILLS = range(4)
+_POI_DONE = attrgetter("done")
+#: up to this many same-layer pairs, collisions are checked in plain Python, above it with arrays
+_PYTHON_PAIRS_MAX = 200
 
 
 class World:
@@ -61,11 +65,14 @@ class World:
         self.skills = np.clip(np.array([base_skills(cfg, s) for s in self.specs]) + jitter, 0.0, 1.0)
         # performance noise of every (step, agent), drawn once (see mhmr_common.rng)
         self._noise = rngs.step_table(self.seed, self.run, rngs.WORLD_STREAM, self.max_steps, n, normal=True)
-        self.planner = (GridPlanner(self.obstacles, self.resolution, {p.id: (p.x, p.y) for p in self.pois})
+        self.planner = (shared_planner(self.obstacles, self.resolution, {p.id: (p.x, p.y) for p in self.pois})
                         if self.obstacles.any() else None)
 
         # same-layer pairs (i < j), the only ones that can collide (SPEC section 3)
         self._same_layer_pairs = np.triu(self._ground[:, None] == self._ground[None, :], k=1)
+        # and as a list when there are few (10H-10R has ~100): see _count_collisions
+        pair_list = list(zip(*(idx.tolist() for idx in np.nonzero(self._same_layer_pairs))))
+        self._pair_list = pair_list if len(pair_list) <= _PYTHON_PAIRS_MAX else None
         # the AgentState each agent had in the last snapshot, with its fields (see snapshot())
         self._agent_records: list[tuple[tuple, AgentState] | None] = [None] * n
 
@@ -132,7 +139,7 @@ class World:
     # ------------------------------------------------------------------ views
     @property
     def done(self) -> bool:
-        return self.step >= self.max_steps or all(p.done for p in self.pois)
+        return self.step >= self.max_steps or all(map(_POI_DONE, self.pois))
 
     def snapshot(self) -> WorldSnapshot:
         # This runs every step for every agent, so it is built for speed:
@@ -248,37 +255,51 @@ class World:
         by_agent = {a.agent: a for a in actions if a.step == k}
         noise = self._noise[k] * self.noise_sd
         outcomes: list[TaskOutcome] = []
+        # Python lists of the per-agent flags, read once: indexing a numpy array
+        # element by element costs several times a list's (writes still go to the arrays)
+        lost, busy_now, target = self.lost.tolist(), self.busy.tolist(), self.target.tolist()
+        reported = self.reported.tolist()
+        counters = self.counters
+        last_event, last_event_poi = self.last_event, self.last_event_poi
+        busy = self.busy
         for i in range(len(self.specs)):
-            if self.lost[i]:
+            if lost[i]:
                 continue
-            action = by_agent.get(i) or AgentAction(k, i, ActionKind.WAIT, int(self.target[i]))
-            self._note_target(i, action.poi_id, k)
-            if action.refused:
-                self.counters.trust_overrides += 1
-            if self.busy[i] > 0:
+            action = by_agent.get(i) or AgentAction(k, i, ActionKind.WAIT, target[i])
+            poi_id = action.poi_id
+            if poi_id != target[i]:
+                self.target[i] = poi_id
+                self._assigned_step[i] = k
+            refused = action.refused
+            if refused:
+                counters.trust_overrides += 1
+            left = busy_now[i]
+            if left > 0:
                 event = Event.PERFORMING
-            elif action.refused:
+            elif refused:
                 event = Event.REFUSED
-            elif action.kind == ActionKind.MOVE and self.reported[i]:
+            elif action.kind == ActionKind.MOVE and reported[i]:
                 event = Event.MOVED if self._follow_report(i) > 0 else Event.WASTED_MOVE
             elif action.kind == ActionKind.MOVE:
-                event = self._move(i, action.poi_id)
+                event = self._move(i, poi_id)
             elif action.kind == ActionKind.PERFORM:
-                event = self._start_perform(i, action.poi_id)
+                event = self._start_perform(i, poi_id)
+                left = int(busy[i])
             else:
                 event = Event.WAITED
-            event_poi = int(action.poi_id)
-            if self.busy[i] > 0:
+            event_poi = int(poi_id)
+            if left > 0:
                 event_poi = int(self.performing[i])
-                self.busy[i] -= 1
-                if self.busy[i] == 0:
+                left -= 1
+                busy[i] = left
+                if left == 0:
                     outcome = self._finish(i, k, float(noise[i]))
                     outcomes.append(outcome)
                     event = Event.SUCCEEDED if outcome.success else Event.FAILED
-            self.last_event[i] = event
-            self.last_event_poi[i] = event_poi
-            self.counters.count_event(event)
-            if self.reported[i]:
+            last_event[i] = event
+            last_event_poi[i] = event_poi
+            counters.count_event(event)
+            if reported[i]:
                 self._follow_report(i)  # a robot that WAITs or works may still have moved
         self._report = {}  # a lost agent's report goes nowhere
         self._count_collisions()
@@ -286,11 +307,6 @@ class World:
         self.step += 1
         self.trajectory.append(self.pos.copy())
         return tuple(outcomes)
-
-    def _note_target(self, i: int, poi_id: int, k: int) -> None:
-        if poi_id != self.target[i]:
-            self.target[i] = poi_id
-            self._assigned_step[i] = k
 
     def _move(self, i: int, poi_id: int) -> Event:
         if poi_id < 0 or poi_id >= len(self.pois) or self.pois[poi_id].done:
@@ -362,13 +378,28 @@ class World:
 
     def _count_collisions(self) -> None:
         """Count each same-layer pair once per entry into the collision radius."""
-        pairs = self._same_layer_pairs
-        if self.lost.any():
-            active = ~self.lost
-            pairs = pairs & active[:, None] & active[None, :]
-        x, y = self.pos[:, 0], self.pos[:, 1]
-        dx, dy = x[:, None] - x[None, :], y[:, None] - y[None, :]
-        close = (dx * dx + dy * dy < self.collision_radius ** 2) & pairs
-        now = set(zip(*(idx.tolist() for idx in np.nonzero(close))))
+        if self._pair_list is not None:
+            # few pairs: plain Python floats, the same IEEE operations as the arrays below
+            # (numpy's fixed cost per call is most of the time on a small team)
+            pos = self.pos.tolist()
+            lost = self.lost.tolist()
+            r2 = self.collision_radius ** 2
+            now = set()
+            for i, j in self._pair_list:
+                if lost[i] or lost[j]:
+                    continue
+                (xi, yi), (xj, yj) = pos[i], pos[j]
+                dx, dy = xi - xj, yi - yj
+                if dx * dx + dy * dy < r2:
+                    now.add((i, j))
+        else:
+            pairs = self._same_layer_pairs
+            if self.lost.any():
+                active = ~self.lost
+                pairs = pairs & active[:, None] & active[None, :]
+            x, y = self.pos[:, 0], self.pos[:, 1]
+            dx, dy = x[:, None] - x[None, :], y[:, None] - y[None, :]
+            close = (dx * dx + dy * dy < self.collision_radius ** 2) & pairs
+            now = set(zip(*(idx.tolist() for idx in np.nonzero(close))))
         self.counters.collisions += len(now - self._overlapping)
         self._overlapping = now
