@@ -25,8 +25,6 @@ answer, so the ROS mode stays deterministic when a snapshot is re-delivered.
 """
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 
 from mhmr_common.protocol import ATTRIBUTES, COMPLEXITIES, AgentSpec, Assignment, Event, WorldSnapshot
@@ -37,7 +35,6 @@ NO_POI = -1
 STATE_VERSION = 1
 #: events that end an agent's claim (see the module docstring)
 _RELEASING_EVENTS = frozenset({Event.REFUSED, Event.FAILED, Event.SUCCEEDED})
-
 
 class TaskBoard:
     """Claims (agent -> POI id) and cooldown blocks ((agent, POI) -> first free step)."""
@@ -122,7 +119,6 @@ class TaskBoard:
         self.claims = {int(agent): int(poi) for agent, poi in d["claims"]}
         self.blocked_until = {(int(agent), int(poi)): int(until) for agent, poi, until in d["blocked"]}
 
-
 class Allocator:
     """Task board plus policy: one ``Assignment`` per agent per step.
 
@@ -147,7 +143,7 @@ class Allocator:
         self.board = TaskBoard()
         self._run: int | None = None
         self._last_step: int | None = None
-        self._board_before_last_step: dict | None = None
+        self._board_before_last_step: tuple[dict, dict] | None = None  # (claims, blocked_until) copies
         self._checked: tuple[np.ndarray | None, np.ndarray | None] = (None, None)  # (read-only table, its array)
 
     def reset(self) -> None:
@@ -173,11 +169,13 @@ class Allocator:
         if self._last_step is not None and snapshot.step == self._last_step:
             # The same step again (a re-delivered snapshot): answer it afresh
             # from the board as it was before, so the answer cannot differ.
-            self.board.load_state_dict(self._board_before_last_step)
+            self.board.load_state_dict(self._board_before())
         elif self._last_step is not None and snapshot.step < self._last_step:
             raise ValueError(f"allocator: snapshot step {snapshot.step} is before the last step {self._last_step} "
                              f"of run {snapshot.run}; call reset() for a new episode")
-        self._board_before_last_step = self.board.state_dict()  # fresh lists: no copy needed
+        # the board as it was, kept as plain copies of its two dicts (a state_dict,
+        # sorted lists, would cost more every step; it is made only when asked for)
+        self._board_before_last_step = (dict(self.board.claims), dict(self.board.blocked_until))
         self._run = snapshot.run
         self._last_step = snapshot.step
 
@@ -200,7 +198,8 @@ class Allocator:
             choice = check_choice(self.policy_name, choice, free, candidates, is_blocked, step)
             for agent, poi_id in sorted(choice.items()):
                 board.claim(agent, poi_id)
-        return tuple(Assignment(step, agent, claims.get(agent, NO_POI)) for agent in range(len(self.agents)))
+        claim_of = claims.get
+        return tuple([Assignment(step, agent, claim_of(agent, NO_POI)) for agent in range(len(self.agents))])
 
     # ------------------------------------------------------------------ state
 
@@ -212,8 +211,16 @@ class Allocator:
             "run": self._run,
             "last_step": self._last_step,
             "board": self.board.state_dict(),
-            "board_before_last_step": copy.deepcopy(self._board_before_last_step),
+            "board_before_last_step": self._board_before(),
         }
+
+    def _board_before(self) -> dict | None:
+        """The board before the last step, as a ``TaskBoard.state_dict`` (fresh lists)."""
+        if self._board_before_last_step is None:
+            return None
+        board = TaskBoard()
+        board.claims, board.blocked_until = self._board_before_last_step
+        return board.state_dict()
 
     def load_state_dict(self, d: dict) -> None:
         if d.get("version") != STATE_VERSION:
@@ -226,7 +233,12 @@ class Allocator:
         self.board = TaskBoard()
         self.board.load_state_dict(d["board"])
         before = d["board_before_last_step"]
-        self._board_before_last_step = None if before is None else copy.deepcopy(before)
+        if before is None:
+            self._board_before_last_step = None
+        else:
+            board = TaskBoard()
+            board.load_state_dict(before)
+            self._board_before_last_step = (board.claims, board.blocked_until)
 
     # ------------------------------------------------------------------ checks
 

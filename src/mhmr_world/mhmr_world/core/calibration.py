@@ -43,6 +43,10 @@ CONSTANT_SKILL = "true skill is the same for every agent and attribute"
 NO_TRUST = "no trust was received for the episode's last step"
 
 
+def _read_only(array) -> bool:
+    return isinstance(array, np.ndarray) and not array.flags.writeable
+
+
 class TrustCalibration:
     """Collects what the calibration metrics need over one episode."""
 
@@ -57,6 +61,7 @@ class TrustCalibration:
         self._last_table: np.ndarray | None = None
         self._initial_overall: np.ndarray | None = None
         self._final_overall: np.ndarray | None = None
+        self._last_source = self._overall_source = None   # the arrays last noted (see note)
 
     @property
     def last_step(self) -> int | None:
@@ -77,19 +82,26 @@ class TrustCalibration:
         expected = 0 if self._last_step is None else self._last_step + 1
         if step != expected:
             raise ValueError(f"trust of step {step} noted, expected step {expected}")
-        table = np.array(table, dtype=float)
-        if self._last_table is None:
+        outcomes = self._outcomes.pop(step - 1, ())
+        # The trust server hands out read-only tables that it rebuilds only
+        # after an update: the same object again is the same values, no copy needed.
+        if not (table is self._last_source and _read_only(table)):
+            self._last_source = table
+            table = np.array(table, dtype=float)
+            if self._last_table is not None:
+                for o in outcomes:
+                    before = self._last_table[o.agent, o.attribute, o.complexity - 1]
+                    after = table[o.agent, o.attribute, o.complexity - 1]
+                    if after != before:
+                        self.updates += 1
+                        self.rises += bool(after > before)
+            self._last_table = table
+        if self._initial_overall is None:
             self._initial_overall = np.array(overall, dtype=float)
-        else:
-            for o in self._outcomes.pop(step - 1, ()):
-                before = self._last_table[o.agent, o.attribute, o.complexity - 1]
-                after = table[o.agent, o.attribute, o.complexity - 1]
-                if after != before:
-                    self.updates += 1
-                    self.rises += bool(after > before)
+        if not (overall is self._overall_source and _read_only(overall)):
+            self._overall_source = overall
+            self._final_overall = np.array(overall, dtype=float)
         self._last_step = step
-        self._last_table = table
-        self._final_overall = np.array(overall, dtype=float)
 
     def metrics(self, true_skills: np.ndarray) -> tuple[dict[str, float], dict[str, str]]:
         """(metrics, reasons): the calibration metrics of the final trust noted
