@@ -204,10 +204,12 @@ class AgentView:
     reward_complexity: int     # complexity of ``me.last_event_poi`` (the success reward scales with it), else 1
 
 
-def agent_view(snapshot: WorldSnapshot, agent: int, poi_id: int, trust_table) -> AgentView:
+def agent_view(snapshot: WorldSnapshot, agent: int, poi_id: int, trust_table, own_trust: float | None = None) -> AgentView:
     """Agent ``agent``'s view of step ``snapshot.step`` given its assignment
     and the pooled trust table ``[agent, attribute, complexity - 1]`` (None =
-    no trust model: every trust reads 0.5)."""
+    no trust model: every trust reads 0.5). ``own_trust``, if the caller has
+    it, is ``own_trusts(trust_table)[agent]`` (a batch engine computes it once
+    per table, not once per agent and step)."""
     me = snapshot.agents[agent]
     pois = snapshot.pois
     target = pois[poi_id] if 0 <= poi_id < len(pois) else None
@@ -215,9 +217,17 @@ def agent_view(snapshot: WorldSnapshot, agent: int, poi_id: int, trust_table) ->
         trust = 0.5
     elif target is not None and not target.done:
         trust = float(trust_table[agent, target.attribute, target.complexity - 1])
+    elif own_trust is not None:
+        trust = own_trust
     else:
         row = trust_table[agent]
         trust = float(row.sum()) / row.size  # own task-independent trust: the mean of own row
     last = me.last_event_poi
     reward_complexity = pois[last].complexity if 0 <= last < len(pois) else 1
     return AgentView(snapshot.run, snapshot.step, me, poi_id, target, trust, reward_complexity)
+
+
+def own_trusts(trust_table) -> list[float]:
+    """Every agent's own task-independent trust, the mean of its row of the
+    pooled trust table: what ``agent_view`` reads when there is no open target."""
+    return [float(row.sum()) / row.size for row in trust_table]

@@ -12,7 +12,7 @@ import numpy as np
 
 from allocator.core import Allocator
 from mhmr_agents.core import QAgent
-from mhmr_common.protocol import AgentSpec, Poi
+from mhmr_common.protocol import AgentSpec, Poi, own_trusts
 from mhmr_world.core import World
 from trust_server.core import TrustServerCore
 
@@ -53,17 +53,22 @@ class Episode:
         self.agents = [QAgent(cfg, spec, seed, run, None if q_tables is None else q_tables[spec.index])
                        for spec in self.specs]
         self._last_outcomes: tuple = ()
+        self._own_trusts: tuple = (None, [])  # (trust table, its own_trusts): a table changes only after outcomes
 
     def step(self) -> None:
         snapshot = self.world.snapshot()
-        self.trust.observe(self._last_outcomes, snapshot)           # trust "as of k-1"
-        table = self.trust.trust_table()
-        self.world.note_trust(snapshot.step, table, self.trust.overall_trust())
+        trust = self.trust
+        trust.observe(self._last_outcomes, snapshot)                # trust "as of k-1"
+        table = trust.trust_table()
+        self.world.note_trust(snapshot.step, table, trust.overall_trust())
         assignments = self.allocator.assign(snapshot, table)        # assignments k
+        if self._own_trusts[0] is not table:
+            self._own_trusts = (table, own_trusts(table))
+        own = self._own_trusts[1]
         actions = []
-        for agent, assignment in zip(self.agents, assignments):
-            decision = agent.decide(snapshot, assignment.poi_id, table)
-            reply = (self.trust.should_attempt(agent.spec.index, decision.poi_id, snapshot.step, snapshot)
+        for agent, assignment, own_trust in zip(self.agents, assignments, own):
+            decision = agent.decide(snapshot, assignment.poi_id, table, own_trust)
+            reply = (trust.should_attempt(agent.spec.index, decision.poi_id, snapshot.step, snapshot)
                      if decision.needs_trust_check else None)
             actions.append(agent.finish(decision, reply))
         self._last_outcomes = self.world.apply(actions)

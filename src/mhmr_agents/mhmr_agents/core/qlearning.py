@@ -79,15 +79,16 @@ class QAgent:
         return self.state_of(agent_view(snapshot, self.spec.index, poi_id, trust_table))
 
     def state_of(self, view: AgentView) -> tuple[int, int, int, int]:
+        # buckets: the index of the first upper edge >= value (bisect_left, see _bucket)
         target = view.target
         if target is None or target.done:
-            return (len(self.distance_edges) + 1, self._bucket(self.trust_edges, view.trust), 3,
+            return (len(self.distance_edges) + 1, bisect_left(self.trust_edges, view.trust), 3,
                     len(self.skill_edges) + 1)
         me = view.me
         distance = math.hypot(target.x - me.x, target.y - me.y)
         match = me.skills[target.attribute] - target.difficulty
-        return (self._bucket(self.distance_edges, distance), self._bucket(self.trust_edges, view.trust),
-                target.complexity - 1, self._bucket(self.skill_edges, match))
+        return (bisect_left(self.distance_edges, distance), bisect_left(self.trust_edges, view.trust),
+                target.complexity - 1, bisect_left(self.skill_edges, match))
 
     @staticmethod
     def _bucket(edges, value: float) -> int:
@@ -102,9 +103,11 @@ class QAgent:
         return self._event_rewards.get(event)
 
     # ------------------------------------------------------------------ acting
-    def decide(self, snapshot: WorldSnapshot, poi_id: int, trust_table: np.ndarray | None) -> Decision:
-        """Decide from the whole world (the batch engine, tests)."""
-        return self.decide_view(agent_view(snapshot, self.spec.index, poi_id, trust_table))
+    def decide(self, snapshot: WorldSnapshot, poi_id: int, trust_table: np.ndarray | None,
+               own_trust: float | None = None) -> Decision:
+        """Decide from the whole world (the batch engine, tests); ``own_trust``
+        as for ``agent_view``."""
+        return self.decide_view(agent_view(snapshot, self.spec.index, poi_id, trust_table, own_trust))
 
     def decide_view(self, view: AgentView) -> Decision:
         """Decide from this agent's own view of the step (the ROS agent node)."""
@@ -117,15 +120,20 @@ class QAgent:
             # mid-performance: the world ignores our action; the PERFORM's reward comes when it ends
             return Decision(k, ActionKind.WAIT, me.performing_poi, False, busy=True)
         s = self.state_of(view)
+        q = self.q
+        values = q[s].tolist()                 # Q(s, .), read once
         if self._pending is not None:
             r = self.reward(me.last_event, view.reward_complexity)
             if r is not None:
                 ps, pa = self._pending
                 previous = ps + (pa,)
-                td = r + self.gamma * max(self.q[s].tolist()) - self.q[previous]
-                self.q[previous] += self.alpha * td
+                old = q.item(previous)
+                new = old + self.alpha * (r + self.gamma * max(values) - old)
+                q[previous] = new
+                if ps == s:
+                    values[pa] = new           # the row just read holds the updated entry
             self._pending = None
-        action = self._epsilon_greedy(s, k)
+        action = self._epsilon_greedy(values, k)
         self._pending = (s, int(action))
         target = view.target
         needs_check = (action == ActionKind.PERFORM and target is not None and not target.done
@@ -133,11 +141,12 @@ class QAgent:
                        and math.hypot(target.x - me.x, target.y - me.y) <= self.task_radius)
         return Decision(k, action, view.poi_id, needs_check)
 
-    def _epsilon_greedy(self, s: tuple[int, ...], step: int) -> ActionKind:
+    def _epsilon_greedy(self, values: list[float], step: int) -> ActionKind:
+        """Explore with probability epsilon, else the best of ``values`` (Q(s, .);
+        ties broken by this step's draw)."""
         explore, pick, tie = self._draws[step]
         if explore < self.epsilon:
             return _ACTIONS[min(int(pick * N_ACTIONS), N_ACTIONS - 1)]
-        values = self.q[s].tolist()
         top = max(values)
         best = [action for action, value in enumerate(values) if value == top]  # ties, in action order
         return _ACTIONS[best[min(int(tie * len(best)), len(best) - 1)]]
