@@ -19,11 +19,43 @@ One step k (SPEC section 8):
 5. the world applies all ``AgentAction`` records of step k and moves to k+1.
 
 Units are SI (metres, seconds); positions are in the ``map`` frame.
+
+The records made per agent and step (``_record``) are frozen dataclasses whose
+``__init__`` stores the fields in the instance's ``__dict__`` directly: the
+one dataclasses writes for a frozen class calls ``object.__setattr__`` per
+field, three times slower, and a batch step builds several records per agent.
+Nothing else differs (fields, defaults, equality, hash, repr, ``replace``).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from enum import IntEnum
+
+
+def _record(cls):
+    """``dataclass(frozen=True)``, with an ``__init__`` that fills ``__dict__``
+    directly (see the module docstring). Fields may have plain defaults only."""
+    cls = dataclass(frozen=True)(cls)
+    params, body = [], []
+    defaults = {}
+    for f in dataclasses.fields(cls):
+        if f.default_factory is not dataclasses.MISSING or not f.init:
+            raise TypeError(f"{cls.__name__}.{f.name}: _record takes plain defaults only")
+        if f.default is dataclasses.MISSING:
+            params.append(f.name)
+        else:
+            defaults[f"_default_{f.name}"] = f.default
+            params.append(f"{f.name}=_default_{f.name}")
+        body.append(f"    d[{f.name!r}] = {f.name}")
+    source = f"def __init__(self, {', '.join(params)}):\n    d = self.__dict__\n" + "\n".join(body) + "\n"
+    namespace: dict = {}
+    exec(source, defaults, namespace)  # noqa: S102  built from the dataclass's own field names
+    init = namespace["__init__"]
+    init.__qualname__ = f"{cls.__qualname__}.__init__"
+    init.__annotations__ = dict(cls.__init__.__annotations__)
+    cls.__init__ = init
+    return cls
 
 #: POI attributes, indexed by ``Poi.attribute``; also the order of skill vectors.
 ATTRIBUTES: tuple[str, ...] = ("survivor", "hazard", "resource")
@@ -61,7 +93,7 @@ class Event(IntEnum):
     LOST = 9             # missed too many steps; the world gave up on it
 
 
-@dataclass(frozen=True)
+@_record
 class Poi:
     """A point of interest. ``done`` POIs stay in the list, marked."""
 
@@ -95,7 +127,7 @@ class AgentSpec:
         return self.kind == "human"
 
 
-@dataclass(frozen=True)
+@_record
 class AgentState:
     """An agent as the world sees it at the start of a step."""
 
@@ -112,7 +144,7 @@ class AgentState:
     distance_m: float = 0.0     # distance travelled so far this episode
 
 
-@dataclass(frozen=True)
+@_record
 class WorldSnapshot:
     """The whole world at the start of step ``step`` (before anyone acts)."""
 
@@ -124,7 +156,7 @@ class WorldSnapshot:
     done: bool = False
 
 
-@dataclass(frozen=True)
+@_record
 class Assignment:
     """The allocator's answer for one agent at one step."""
 
@@ -133,7 +165,7 @@ class Assignment:
     poi_id: int = -1     # -1: no task for this agent now
 
 
-@dataclass(frozen=True)
+@_record
 class AgentAction:
     """What one agent does in one step."""
 
@@ -144,7 +176,7 @@ class AgentAction:
     refused: bool = False  # a PERFORM that should_attempt_task overrode (kind is WAIT)
 
 
-@dataclass(frozen=True)
+@_record
 class TaskOutcome:
     """The end of one attempt: who, where, what, and how well."""
 
@@ -185,7 +217,7 @@ class AttemptDecision:
     errors: tuple[str, ...] = field(default_factory=tuple)
 
 
-@dataclass(frozen=True)
+@_record
 class AgentView:
     """What one agent sees at the start of step ``step``: everything its
     Q-learning reads, and nothing of the rest of the team.
