@@ -236,7 +236,8 @@ class AgentView:
     reward_complexity: int     # complexity of ``me.last_event_poi`` (the success reward scales with it), else 1
 
 
-def agent_view(snapshot: WorldSnapshot, agent: int, poi_id: int, trust_table, own_trust: float | None = None) -> AgentView:
+def agent_view(snapshot: WorldSnapshot, agent: int, poi_id: int, trust_table,
+               own_trust: float | None = None) -> AgentView:
     """Agent ``agent``'s view of step ``snapshot.step`` given its assignment
     and the pooled trust table ``[agent, attribute, complexity - 1]`` (None =
     no trust model: every trust reads 0.5). ``own_trust``, if the caller has

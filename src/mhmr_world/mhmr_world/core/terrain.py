@@ -118,7 +118,8 @@ def shared_planner(blocked: np.ndarray, resolution: float, goals: dict[int, tupl
     the same grid, resolution and goals: the same paths, without the Dijkstra
     runs. (A batch sweep runs every model on the same map of a run; the last
     few planners are kept.)"""
-    key = (blocked.shape, blocked.tobytes(), float(resolution), tuple((gid, float(x), float(y)) for gid, (x, y) in goals.items()))
+    key = (blocked.shape, blocked.tobytes(), float(resolution),
+           tuple((gid, float(x), float(y)) for gid, (x, y) in goals.items()))
     planner = _PLANNERS.get(key)
     if planner is None:
         planner = GridPlanner(blocked.copy(), resolution, goals)
