@@ -59,7 +59,7 @@ def batch(cfg: dict, seed: int) -> dict:
     row = run_episode(cfg, seed, 0)
     elapsed = time.perf_counter() - start
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - peak) / 1024.0
-    return {"steps": int(row["steps"]), "seconds": elapsed, "ready_s": None, "mb_process": None,
+    return {"steps": int(row.metrics["steps"]), "seconds": elapsed, "ready_s": None, "mb_process": None,
             "mb_total": grown_mb}
 
 
@@ -106,7 +106,7 @@ def ros(cfg: dict, seed: int, layout: str, run_dir: Path, timeout_s: float) -> d
 
 
 def _fmt(value, spec: str) -> str:
-    return "-" if value is None else format(value, spec)
+    return "-".rjust(int(spec.split(".")[0])) if value is None else format(value, spec)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -58,6 +58,8 @@ from collections import Counter
 from functools import partial
 from pathlib import Path
 
+import numpy as np
+
 from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import AgentAction as AgentActionMsg
 from mhmr_interfaces.msg import EpisodeControl, EpisodeMetrics, Heartbeat, TaskOutcomes, TrustState, WorldState
@@ -455,6 +457,10 @@ class WorldNode(TeamNode):
     def _maybe_apply(self, timed_out: bool = False) -> None:
         world = self.world
         if world is None or self.ending_at is not None:
+            return
+        # called on every action: count before scanning the team (O(agents) per call was
+        # O(agents^2) per step); self.actions holds actions of agents not lost only
+        if not timed_out and len(self.actions) < len(self.specs) - int(np.count_nonzero(world.lost)):
             return
         active = [i for i in range(len(self.specs)) if not world.lost[i]]
         if not timed_out and any(i not in self.actions for i in active):
