@@ -56,6 +56,11 @@ class Checkpoint:
         row = self._db.execute("SELECT step, state FROM checkpoint WHERE run = ?", (int(run),)).fetchone()
         return None if row is None else (int(row[0]), pickle.loads(row[1]))
 
+    def latest(self) -> tuple[int, int, dict[str, Any]] | None:
+        """(run, step, state) of the latest save of the highest run; None if there is none."""
+        row = self._db.execute("SELECT run, step, state FROM checkpoint ORDER BY run DESC LIMIT 1").fetchone()
+        return None if row is None else (int(row[0]), int(row[1]), pickle.loads(row[2]))
+
     def close(self) -> None:
         self._db.close()
 

@@ -52,3 +52,12 @@ def test_a_sigkilled_writer_leaves_a_readable_checkpoint(tmp_path):
     step, state = Checkpoint(path).load(0)
     assert step >= 50
     assert np.all(state["q"] == float(step))  # the state of that very step, not a torn mix
+
+
+def test_latest_is_the_highest_run(tmp_path):
+    checkpoint = Checkpoint(tmp_path / "world.sqlite")
+    assert checkpoint.latest() is None
+    checkpoint.save(0, 499, {"ended": True})
+    checkpoint.save(1, 3, {"x": 1})
+    checkpoint.save(1, 4, {"x": 2})
+    assert checkpoint.latest() == (1, 4, {"x": 2})
