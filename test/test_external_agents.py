@@ -78,7 +78,9 @@ def test_our_agent_node_as_external_uav_1_gives_the_batch_metrics(tmp_path):
         assert "READY from /uav_1/agent on /mhmr/heartbeat" in waits and "/uav_1/action" in waits
         command = line[len(STAND_IN):].strip()
         assert command.endswith(f"python -m mhmr_agents.node --ros-args -p config_file:={run_dir}/config.yaml "
-                                f"-r __ns:=/uav_1"), command
+                                f"-p agent_key_file:={run_dir}/keys/uav_1.key -r __ns:=/uav_1"), command
+        assert f"Its key (sign every action, READY and should_attempt_task request with it" in waits
+        assert waits.rstrip().endswith(f"{run_dir}/keys/uav_1.key"), waits
         assert re.match(r"ROS_DOMAIN_ID=\d+ FASTRTPS_DEFAULT_PROFILES_FILE=\S+/config/dds/fastdds_localhost.xml ",
                         command), command
         agent = start_from_line(command, tmp_path / "uav_1.log")
@@ -182,13 +184,15 @@ def test_external_agents_refused_joining_late_and_stopping(tmp_path):
     assert "ugv_1 missed 3 steps: marked lost" in log
     assert lost_step > stopped_after and lost_view.poi_id == -1  # lost, and its task released
     ignored = re.search(r"actions ignored: (.*)", log)
-    assert ignored and "not admitted" in ignored.group(1) and "(uav_1)" in ignored.group(1), log[-3000:]
+    # the impostor has no key: its actions were never uav_1's
+    assert ignored and "unsigned" in ignored.group(1) and "(uav_1)" in ignored.group(1), log[-3000:]
     assert len(rows) == 1 and (run_dir / "metrics_run0.json").exists()
     print(f"uav_1 joined (rejoined) at step {joined.group(1)}; ugv_1 stopped after step {stopped_after}, lost by "
           f"step {lost_step}; {rows[0]['steps']} steps; ignored: {ignored.group(1)}")
 
 
 UNRULY = r'''
+import hashlib, hmac, sys, time
 import rclpy
 from mhmr_interfaces.msg import AgentAction, AgentView, EpisodeControl, Heartbeat
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -198,7 +202,15 @@ node = rclpy.create_node("agent", namespace="/uav_1")
 latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 beat = node.create_publisher(Heartbeat, "/mhmr/heartbeat", latched)
 act = node.create_publisher(AgentAction, "action", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-state = {"run": None, "started": False}
+state = {"run": None, "started": False, "sequence": 0}
+key = open(sys.argv[1], "rb").read()   # uav_1's key: this process is uav_1, an unruly one
+
+def signed(text):
+    return hmac.new(key, text.encode(), hashlib.sha256).digest()
+
+def sequence():
+    state["sequence"] = max(state["sequence"] + 1, time.time_ns() // 1000)
+    return state["sequence"]
 
 def on_control(msg):
     if msg.command == EpisodeControl.COMMAND_RESET:
@@ -208,13 +220,19 @@ def on_control(msg):
 
 def ready():
     if state["run"] is not None and not state["started"] and act.get_subscription_count():
-        beat.publish(Heartbeat(node="/uav_1/agent", run=state["run"], state=Heartbeat.STATE_READY, contract_version=1))
+        seq = sequence()
+        beat.publish(Heartbeat(node="/uav_1/agent", run=state["run"], state=Heartbeat.STATE_READY, contract_version=2,
+                               sequence=seq, signature=signed(f"mhmr-ready-v1 run={state['run']} node=/uav_1/agent "
+                                                              f"contract_version=2 sequence={seq}")))
 
 def action(view, **fields):
     values = dict(run=view.run, step=view.step, agent=view.agent.index, agent_id="uav_1",
                   action=AgentAction.ACTION_WAIT, poi_id=view.poi_id)
     values.update(fields)
-    act.publish(AgentAction(**values))
+    msg = AgentAction(**values, sequence=sequence())
+    msg.signature = signed(f"mhmr-action-v1 run={msg.run} step={msg.step} sequence={msg.sequence} agent={msg.agent} "
+                           f"agent_id={msg.agent_id} action={msg.action} poi_id={msg.poi_id} refused=0")
+    act.publish(msg)
 
 def on_view(view):
     if view.run != state["run"]:
@@ -247,7 +265,7 @@ def test_late_duplicate_ahead_and_malformed_actions_are_ignored_and_counted(tmp_
     script.write_text(UNRULY)
     # 10 steps/s: each step stays open a while, so the extra copies meet the step they were sent in
     with Team(cfg, SEED, 0, 1, "process", rate_hz=10.0, run_dir=run_dir) as team:
-        agent = subprocess.Popen([sys.executable, str(script)], env=team.env, stdin=subprocess.DEVNULL,
+        agent = subprocess.Popen([sys.executable, str(script), str(team.agent_key_files["uav_1"])], env=team.env, stdin=subprocess.DEVNULL,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         try:
             rows = team.wait(timeout_s=200)

@@ -213,7 +213,7 @@ def test_every_team_node_gets_the_checkpoint_dir_and_only_team_nodes_restart(lay
         restartable = {c.name: c.restartable for c in team.plan()}
     finally:
         team.stop()  # nothing started; releases the domain
-    team_nodes = {"trust_server", "allocator", *agents}
-    assert set(given) == team_nodes | {"world", "recorder"}
+    team_nodes = {"world", "trust_server", "allocator", *agents}
+    assert set(given) == team_nodes | {"recorder"}
     assert given == {name: name in team_nodes for name in given}
     assert restartable == given

@@ -34,7 +34,7 @@ EVENTS = {ActionKind.MOVE: {Event.MOVED, Event.WASTED_MOVE},
 
 def test_the_adapter_imports_only_rclpy_standard_messages_and_mhmr_interfaces():
     allowed = {"rclpy", "mhmr_interfaces", "math", "sys", "__future__", "geometry_msgs", "nav_msgs", "std_msgs",
-               "builtin_interfaces"}
+               "builtin_interfaces", "hmac", "hashlib", "time"}
     tree = ast.parse(ADAPTER.read_text())
     imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import)
                 for alias in node.names}
@@ -51,7 +51,8 @@ def test_template_adapter_plays_uav_1_and_the_world_applies_its_actions(tmp_path
     out = tmp_path / "run.mcap"
     team = Team(cfg, 7, 0, 1, run_dir=tmp_path / "run", extra_children=[recorder_child(out, cfg)])
     with team:
-        adapter = subprocess.Popen([sys.executable, str(ADAPTER), "--ros-args", "-r", "__ns:=/uav_1"],
+        adapter = subprocess.Popen([sys.executable, str(ADAPTER), "--ros-args", "-r", "__ns:=/uav_1",
+                                    "-p", f"key_file:={team.agent_key_files['uav_1']}"],
                                    env=team.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, start_new_session=True)
         try:

@@ -1,7 +1,9 @@
 """End to end, from outside: a plain rclpy client of the test's own, the way
 another robot stack would use a running team. It discovers the public topics,
 receives poses and trust, and calls should_attempt_task, including with bad
-requests, after which the server must keep serving.
+requests, after which the server must keep serving. It asks in uav_1's name
+with uav_1's key, signing as docs/agent_contract.md says (its own hmac code,
+nothing of ours); a request it does not sign is refused as unauthenticated.
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ from mhmr_common.config import load_config
 from mhmr_common.ros_env import child_environment
 
 CLIENT = r'''
-import json, os, sys, time
+import hashlib, hmac, json, os, sys, time
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from mhmr_interfaces.msg import TrustState, WorldState
@@ -43,8 +45,15 @@ out["discovered"] = spin_until(lambda: len(seen["poses"]) >= 3 and len(seen["tru
 out["topics"] = sorted(name for name, _ in node.get_topic_names_and_types())
 assert client.wait_for_service(timeout_sec=30)
 
-def call(agent_id, poi_id, step):
-    future = client.call_async(ShouldAttemptTask.Request(agent_id=agent_id, poi_id=poi_id, step=step))
+key = open(sys.argv[1], "rb").read()   # uav_1's key file
+
+def call(agent_id, poi_id, step, sign=True):
+    request = ShouldAttemptTask.Request(agent_id=agent_id, poi_id=poi_id, step=step, run=0,
+                                        sequence=time.time_ns() // 1000)
+    if sign:
+        request.signature = hmac.new(key, (f"mhmr-attempt-v1 run=0 step={step} sequence={request.sequence} "
+                                           f"agent_id={agent_id} poi_id={poi_id}").encode(), hashlib.sha256).digest()
+    future = client.call_async(request)
     spin_until(future.done, 30)
     r = future.result()
     return {"attempt": r.attempt, "trust": r.trust, "threshold": r.threshold, "reason": r.reason,
@@ -54,6 +63,7 @@ step = seen["trust"][-1].step
 out["unknown_agent"] = call("robot_9", 0, step)
 out["unknown_poi"] = call("uav_1", 999, step)
 out["future_step"] = call("uav_1", 0, step + 1000)
+out["unsigned"] = call("uav_1", 0, step, sign=False)
 # a valid request right after the bad ones: the server is still serving
 spin_until(lambda: seen["trust"][-1].step > step, 10)
 out["valid"] = call("uav_1", 0, seen["trust"][-1].step)
@@ -75,7 +85,7 @@ def test_foreign_rclpy_client_sees_team_and_calls_service(tmp_path):
     with Team(cfg, seed=5, runs=1, rate_hz=25.0, run_dir=tmp_path / "run") as team:
         script = tmp_path / "client.py"
         script.write_text(CLIENT)
-        proc = subprocess.run([sys.executable, str(script)], env=child_environment(team.domain),
+        proc = subprocess.run([sys.executable, str(script), str(team.agent_key_files["uav_1"])], env=child_environment(team.domain),
                               capture_output=True, text=True, timeout=200)
         assert proc.returncode == 0, proc.stderr[-2000:]
         out = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -95,6 +105,9 @@ def test_foreign_rclpy_client_sees_team_and_calls_service(tmp_path):
     assert any("agent_id" in e and "robot_9" in e for e in unknown["errors"]), unknown
     for bad in ("unknown_poi", "future_step"):
         assert not out[bad]["attempt"] and out[bad]["reason"] and out[bad]["errors"], out[bad]
+    unsigned = out["unsigned"]
+    assert not unsigned["attempt"] and unsigned["reason"] == "unauthenticated", unsigned
+    assert unsigned["errors"] and unsigned["errors"][0].startswith("signature: unsigned"), unsigned
     valid = out["valid"]
     assert not valid["errors"], valid
     assert valid["reason"] and 0.0 <= valid["trust"] <= 1.0

@@ -4,7 +4,7 @@
   (130 resp. 143), every process of the run is gone, and none of the Fast DDS
   shared-memory segments its processes had mapped is left in /dev/shm (a clean
   rclpy shutdown removes them; a SIGKILL would leave them behind).
-- The world SIGKILLed in the middle of run 1 of 2: exit code 1, one line on
+- The world SIGKILLed in the middle of run 1 of 2 with ``--max-respawns 0``: exit code 1, one line on
   stderr naming the world and its log, every other process stopped, and run 0's
   metrics (printed and in ``metrics_run0.json``) kept.
 - SIGINT to a node process while one of its callbacks runs: the callback is not
@@ -139,7 +139,8 @@ def test_signal_stops_every_process_and_leaves_no_shared_memory(sig, code, tmp_p
 @pytest.mark.timeout(300)
 def test_world_crash_fails_the_run_and_keeps_finished_runs(tmp_path):
     run_dir = tmp_path / "run"
-    proc = start_run(run_dir, "--runs", "2", "--rate", "50")   # 500 steps: ~10 s per run
+    # 500 steps: ~10 s per run; no restart, so the first death is the end (test_world_restart.py restarts it)
+    proc = start_run(run_dir, "--runs", "2", "--rate", "50", "--max-respawns", "0")
     try:
         metrics0 = run_dir / "metrics_run0.json"
         wait_for(lambda: metrics0.exists() and log_says(run_dir / "logs" / "world.log", "run 1: all nodes ready"),

@@ -2,14 +2,21 @@
 """Template robot adapter: your robot plays one agent of an mhmr team.
 
 Copy this file and fill in the two places marked ``PLUG IN``. It keeps the
-agent contract (docs/agent_contract.md, version 1) with nothing but rclpy, the
-standard message packages and ``mhmr_interfaces``: no mhmr Python import.
+agent contract (docs/agent_contract.md, version 2) with nothing but rclpy, the
+standard message packages, ``mhmr_interfaces`` and the Python standard library
+(hmac, hashlib): no mhmr Python import.
 
-Run it in the agent's namespace, on the team's domain and DDS profile (``mhmr
-run --external uav_1`` prints both)::
+Run it in the agent's namespace, on the team's domain and DDS profile, with
+the agent's key file (``mhmr run --external uav_1`` prints all three)::
 
     ROS_DOMAIN_ID=<id> FASTRTPS_DEFAULT_PROFILES_FILE=config/dds/fastdds_localhost.xml \\
-      python3 examples/robot_adapter/robot_adapter.py --ros-args -r __ns:=/uav_1
+      python3 examples/robot_adapter/robot_adapter.py --ros-args -r __ns:=/uav_1 \\
+      -p key_file:=<run dir>/keys/uav_1.key
+
+Every action, READY and should_attempt_task request is signed with that key
+(``sign`` below: HMAC-SHA256 over the bytes docs/agent_contract.md, "Keys and
+signatures", spells out), each with a fresh sequence number. The world
+ignores anything else on the agent's topics.
 
 If the team gives this agent ``pose_source: odom`` (docs/agent_contract.md,
 "Poses from the robot"), the world reads the robot's own ``nav_msgs/Odometry``
@@ -24,10 +31,14 @@ view arrives: a late action is ignored by the world, a missing one is a WAIT.
 """
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
 import sys
+import time
 
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -37,7 +48,7 @@ from mhmr_interfaces.srv import ShouldAttemptTask
 
 #: the version of docs/agent_contract.md this adapter keeps; the world admits
 #: it only when its own version is the same
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2
 
 # The contract's QoS profiles (docs/agent_contract.md, "Topics and services").
 STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -65,8 +76,18 @@ class RobotAdapter(Node):
             raise SystemExit("error: run in the agent's namespace, e.g. --ros-args -r __ns:=/uav_1")
         self.declare_parameter("reach_m", 2.0)  # the team's world.task_radius_m
         self.reach_m = float(self.get_parameter("reach_m").value)
+        self.declare_parameter("key_file", "")  # the agent's key: mhmr run names the file
+        key_file = self.get_parameter("key_file").value
+        if not key_file:
+            raise SystemExit("error: key_file: give the agent's key file, e.g. -p key_file:=<run dir>/keys/uav_1.key")
+        with open(key_file, "rb") as handle:
+            self.key = handle.read()
+        self.sequence = 0
+        self.last_sent: AgentAction | None = None
         self.heartbeat_pub = self.create_publisher(Heartbeat, HEARTBEAT, LATCHED_QOS)
-        self.action_pub = self.create_publisher(AgentAction, "action", STEP_QOS)
+        # a new reader of our actions is a restarted world: it needs this step's action again
+        self.action_pub = self.create_publisher(AgentAction, "action", STEP_QOS,
+                                                event_callbacks=PublisherEventCallbacks(matched=self.on_matched))
         self.create_subscription(EpisodeControl, EPISODE_CONTROL, self.on_control, LATCHED_QOS)
         self.create_subscription(AgentView, "view", self.on_view, LATCHED_QOS)
         self.trust = self.create_client(ShouldAttemptTask, SHOULD_ATTEMPT_TASK)
@@ -94,17 +115,34 @@ class RobotAdapter(Node):
             return
         self.send_ready()
 
+    # ----------------------------------------------------------------- signatures
+    def next_sequence(self) -> int:
+        """Strictly increasing over all our signed messages, and above anything an
+        earlier run of this process sent: the wall clock in microseconds."""
+        self.sequence = max(self.sequence + 1, time.time_ns() // 1000)
+        return self.sequence
+
+    def sign(self, text: str) -> bytes:
+        """HMAC-SHA256 with the agent's key of the canonical bytes (ASCII)."""
+        return hmac.new(self.key, text.encode("ascii"), hashlib.sha256).digest()
+
     def send_ready(self) -> None:
         msg = Heartbeat(node=self.get_fully_qualified_name(), run=self.run, step=0, state=Heartbeat.STATE_READY,
-                        contract_version=CONTRACT_VERSION)
+                        contract_version=CONTRACT_VERSION, sequence=self.next_sequence())
+        msg.signature = self.sign(f"mhmr-ready-v1 run={msg.run} node={msg.node} "
+                                  f"contract_version={msg.contract_version} sequence={msg.sequence}")
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = "map"
         self.heartbeat_pub.publish(msg)
 
     # ----------------------------------------------------------------- one step
     def on_view(self, view: AgentView) -> None:
-        if self.run is None or view.run != self.run or view.step <= self.acted:
-            return  # before the RESET, another run, or a step already answered
+        if self.run is None or view.run != self.run or view.step < self.acted:
+            return  # before the RESET, another run, or an old step
+        if view.step == self.acted:  # the same view again: say the same again
+            if self.last_sent is not None and self.last_sent.step == view.step:
+                self.publish(self.last_sent)
+            return
         if not self.running:
             self.send_ready()  # joining a run already under way: the world admits us by READY
             self.running = True
@@ -127,7 +165,10 @@ class RobotAdapter(Node):
         self.ask(view)
 
     def ask(self, view: AgentView) -> None:
-        request = ShouldAttemptTask.Request(agent_id=self.agent_id, poi_id=view.poi_id, step=view.step)
+        request = ShouldAttemptTask.Request(agent_id=self.agent_id, poi_id=view.poi_id, step=view.step, run=view.run,
+                                            sequence=self.next_sequence())  # a fresh number for every send
+        request.signature = self.sign(f"mhmr-attempt-v1 run={request.run} step={request.step} "
+                                      f"sequence={request.sequence} agent_id={request.agent_id} poi_id={request.poi_id}")
         self.trust.call_async(request).add_done_callback(lambda future: self.on_reply(view, future))
 
     def retry(self) -> None:
@@ -159,7 +200,20 @@ class RobotAdapter(Node):
                           action=action, poi_id=poi_id, refused=refused)
         msg.header.stamp = view.header.stamp  # the step's time, as the world stamped it
         msg.header.frame_id = "map"
+        self.last_sent = msg
+        self.publish(msg)
+
+    def publish(self, msg: AgentAction) -> None:
+        """Sign (with a fresh sequence number, re-sends too) and publish."""
+        msg.sequence = self.next_sequence()
+        msg.signature = self.sign(f"mhmr-action-v1 run={msg.run} step={msg.step} sequence={msg.sequence} "
+                                  f"agent={msg.agent} agent_id={msg.agent_id} action={msg.action} "
+                                  f"poi_id={msg.poi_id} refused={int(msg.refused)}")
         self.action_pub.publish(msg)
+
+    def on_matched(self, status) -> None:
+        if status.current_count_change > 0 and self.last_sent is not None and self.last_sent.step == self.acted:
+            self.publish(self.last_sent)
 
     # ----------------------------------------------------------------- where a real stack plugs in
     def current_position(self, view: AgentView) -> tuple[float, float]:

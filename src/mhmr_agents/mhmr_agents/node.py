@@ -14,6 +14,13 @@ resumes from there: its latched view tells it the current step; if it
 already acted on it, it sends that action again (the world keeps one per
 agent and step), otherwise it decides as it would have.
 
+With ``agent_key_file`` set (the orchestrator sets it to this agent's own
+key) every action, READY and should_attempt_task request is signed
+(``mhmr_common.agent_auth``), each with a fresh sequence number, re-sends
+included. When a new reader matches the action writer (a restarted world),
+the action of the current step goes out again: the world the agent had sent
+it to may have died with it (the world keeps one per agent and step).
+
 ``main`` runs one agent per process; ``main_single`` runs every agent of the
 team in one process on one EventsExecutor (``--ros-args -p agents:=a,b,c``).
 """
@@ -26,9 +33,11 @@ from mhmr_interfaces.msg import AgentView as AgentViewMsg
 from mhmr_interfaces.msg import EpisodeControl
 from mhmr_interfaces.srv import ShouldAttemptTask
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import PublisherEventCallbacks
 
-from mhmr_common import convert, names
+from mhmr_common import agent_auth, convert, names
 from mhmr_common.protocol import NOT_READY, AgentAction, AttemptDecision
+from mhmr_common.auth import read_key_file
 from mhmr_common.ros_glue import LATCHED_QOS, STATE_READY, STEP_QOS, TeamNode, sim_stamp, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
 
@@ -39,7 +48,7 @@ RETRY_S = 1.0
 
 
 class AgentNode(TeamNode):
-    def __init__(self, agent_id: str | None = None, **kwargs):
+    def __init__(self, agent_id: str | None = None, key_file: str | None = None, **kwargs):
         namespace = f"/{agent_id}" if agent_id else ""
         super().__init__(names.AGENT_NODE, namespace=namespace, **kwargs)
         use_sim_time(self)
@@ -51,7 +60,14 @@ class AgentNode(TeamNode):
                              f"(allowed: {', '.join(by_name)})")
         self.spec = by_name[name]
         self.use_checkpoints("agent")
-        self.action_pub = self.create_publisher(AgentActionMsg, names.AGENT_ACTION, STEP_QOS)
+        if key_file is None:
+            self.declare_parameter("agent_key_file", "", ParameterDescriptor(
+                description="this agent's key (set by the orchestrator) to sign its actions, READY and "
+                            "should_attempt_task requests with; empty = unsigned"))
+            key_file = self.get_parameter("agent_key_file").value
+        self.signer = agent_auth.AgentSigner(read_key_file(key_file, what="agent_key_file") if key_file else None)
+        self.action_pub = self.create_publisher(AgentActionMsg, names.AGENT_ACTION, STEP_QOS,
+                                                event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
         self.client = self.create_client(ShouldAttemptTask, names.SHOULD_ATTEMPT_TASK)
         self.exit_publishers = [self.action_pub]
         self.create_subscription(AgentViewMsg, names.AGENT_VIEW, self._on_view, LATCHED_QOS)
@@ -130,13 +146,16 @@ class AgentNode(TeamNode):
         if not decision.needs_trust_check:
             self._send(decision, None)
             return
-        request = ShouldAttemptTask.Request(agent_id=self.spec.name, poi_id=decision.poi_id, step=decision.step)
+        request = ShouldAttemptTask.Request(agent_id=self.spec.name, poi_id=decision.poi_id, step=decision.step,
+                                            run=self.run)
         self.asking = (decision, request)
         self._retry_timer.reset()
         self._ask(decision, request)
 
     def _ask(self, decision: Decision, request) -> None:
         run = self.run
+        request.sequence, signature = self.signer.request(run, request.step, request.agent_id, request.poi_id)
+        request.signature = signature  # a fresh number and signature for every send: a re-send is no replay
         self.client.call_async(request).add_done_callback(lambda future: self._on_reply(run, decision, future))
 
     def _retry(self) -> None:
@@ -176,7 +195,18 @@ class AgentNode(TeamNode):
             self._flush_timer.reset()
             return
         stamp = self.stamp if self.stamp is not None else sim_stamp(action.step, self.step_duration_s)
-        self.action_pub.publish(convert.action_to_msg(action, self.run, self.spec.name, stamp))
+        msg = convert.action_to_msg(action, self.run, self.spec.name, stamp)
+        msg.sequence, msg.signature = self.signer.action(self.run, msg.step, msg.agent, msg.agent_id, msg.action,
+                                                         msg.poi_id, msg.refused)
+        self.action_pub.publish(msg)
+
+    def sign_heartbeat(self, msg) -> None:
+        msg.sequence, msg.signature = self.signer.ready(msg.run, msg.node, msg.contract_version)
+
+    def _on_matched(self, status) -> None:
+        """A new reader of our actions (a restarted world): the current step's action again."""
+        if status.current_count_change > 0 and self.sent is not None and self.sent.step == self.acted:
+            self._publish(self.sent)
 
     def _flush(self) -> None:
         if self.unsent is None:
@@ -199,12 +229,16 @@ def main_single(args: list[str] | None = None) -> None:
         probe = Node("agents_layout_probe")
         probe.declare_parameter("agents", "", ParameterDescriptor(description="comma-separated agent ids"))
         probe.declare_parameter("config_file", "")
+        probe.declare_parameter("agent_key_dir", "", ParameterDescriptor(
+            description="directory with the keys (<agent>.key) of the agents of this process; empty = unsigned"))
+        key_dir = probe.get_parameter("agent_key_dir").value
         wanted = [a for a in probe.get_parameter("agents").value.split(",") if a]
         if not wanted:
             from mhmr_common.config import read_yaml
             wanted = [s.name for s in build_team(read_yaml(probe.get_parameter("config_file").value))]
         probe.destroy_node()
-        return [AgentNode(agent_id) for agent_id in wanted]
+        return [AgentNode(agent_id, str(agent_auth.agent_key_path(key_dir, agent_id)) if key_dir else "")
+                for agent_id in wanted]
     sys.exit(spin_nodes(make, args))
 
 

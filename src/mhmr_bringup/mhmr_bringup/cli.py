@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--discovery", choices=DISCOVERY_MODES, default="host",
                      help="ros mode: host keeps all DDS traffic on this host (default); subnet lets the team "
                           "span hosts on one subnet (UDP only, multicast discovery: config/dds/fastdds_subnet.xml)")
+    run.add_argument("--max-respawns", dest="max_respawns", type=_int_in_range(0, 1000, "--max-respawns"), default=5,
+                     help="ros mode: restarts per process (world included) before a death ends the run (default 5)")
     run.add_argument("--config", default=None, help="YAML file overriding any default of config/")
     run.add_argument("--json", action="store_true", help="print metrics as JSON")
     run.add_argument("--run-dir", default=None, help="ros mode: where logs and state go (default: a temp dir)")

@@ -35,9 +35,10 @@ def world_waits(team) -> dict:
 
 def stand_in_command(team, agent_id: str) -> str:
     """The shell line that runs our agent node as ``agent_id`` of ``team``
-    (its domain, its DDS profile, its run directory's config)."""
+    (its domain, its DDS profile, its run directory's config, its key file)."""
     env = {"ROS_DOMAIN_ID": str(team.domain), "FASTRTPS_DEFAULT_PROFILES_FILE": str(dds_profile_path(team.discovery))}
-    argv = ["python", "-m", "mhmr_agents.node", "--ros-args", "-p", f"config_file:={Path(team.config_file)}",
+    key = [*("-p", f"agent_key_file:={team.agent_key_files[agent_id]}")] if agent_id in team.agent_key_files else []
+    argv = ["python", "-m", "mhmr_agents.node", "--ros-args", "-p", f"config_file:={Path(team.config_file)}", *key,
             "-r", f"__ns:=/{agent_id}"]
     return " ".join([*(f"{key}={shlex.quote(value)}" for key, value in env.items()), *map(shlex.quote, argv)])
 
@@ -60,7 +61,10 @@ def describe_external(team) -> list[str]:
             f"{AGENT_CONTRACT_VERSION}, docs/agent_contract.md), then {per_step} "
             f"for {names.agent_topic(agent_id, names.AGENT_ACTION)} (it reads "
             f"{names.agent_topic(agent_id, names.AGENT_VIEW)}); silent for {waits['lost_after']} steps = lost, "
-            f"its task released; READY again = rejoins at the next step.",
+            f"its task released; READY again = rejoins at the next step. "
+            + (f"Its key (sign every action, READY and should_attempt_task request with it, docs/agent_contract.md "
+               f"\"Keys and signatures\"): {team.agent_key_files[agent_id]}"
+               if agent_id in team.agent_key_files else "Signing is off: nothing is signed."),
             f"mhmr:   our agent node in its place: {stand_in_command(team, agent_id)}",
         ]
     return lines

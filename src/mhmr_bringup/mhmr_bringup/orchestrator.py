@@ -9,12 +9,14 @@ Ctrl-C reaches the orchestrator first, which then stops them all: SIGINT (a
 clean rclpy shutdown, which also removes the process's Fast DDS shared-memory
 segments), then SIGTERM, then SIGKILL for stragglers. No orphans.
 
-A team node (trust server, allocator, agent) that dies during a run is
-started again, like ``respawn`` in ros2 launch: same argv and environment,
+A team node (world, trust server, allocator, agent) that dies during a run
+is started again, like ``respawn`` in ros2 launch: same argv and environment,
 its log appended. It resumes from its checkpoint under ``run_dir/state``
-(``mhmr_common.checkpoint``); the world is not restarted (its death ends the
-run), and neither are the extra children (a new recorder would start its file
-over).
+(``mhmr_common.checkpoint``). The extra children are not restarted (a new
+recorder would start its file over), and neither is a world that exited on
+its own account (bad input, or a team that never became ready). In both
+layouts the world is a process of its own (``single`` puts only the agents
+into one process), so a world restart is the same in both.
 
 Agents named in ``team.external`` are not started: a process of someone
 else's (a robot's adapter, our agent node run by hand) plays them by the agent
@@ -24,7 +26,12 @@ own agent node would stand in.
 Only the world may change trust: each run gets a fresh random key in
 ``run_dir/outcome.key`` (mode 0600) that the world signs its task outcomes with
 and the trust server checks them against (``mhmr_common.auth``); no other
-process is given its path.
+process is given its path. Likewise every agent gets its own key,
+``run_dir/keys/<agent>.key`` (``mhmr_common.agent_auth``), that it signs its
+actions, READYs and should_attempt_task requests with: its own process gets
+its own file (the ``single`` layout's one process, those of its agents), the
+world and the trust server get the directory; an external agent's file is
+named in what ``mhmr run`` prints (``mhmr_bringup.external``).
 """
 from __future__ import annotations
 
@@ -39,6 +46,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mhmr_common.agent_auth import agent_key_path, new_agent_keys
 from mhmr_common.auth import new_key_file
 from mhmr_common.config import ConfigError, config_dir, dump
 from mhmr_common.ros_env import (DISCOVERY_MODES, child_environment, clean_dead_shared_memory, free_domain_id,
@@ -65,6 +73,8 @@ class TeamError(RuntimeError):
 
 #: a node's exit code when it refused its input (ConfigError): restarting it cannot help
 EXIT_BAD_INPUT = 2
+#: the world's exit code when the team was not ready in time: a new world would wait the same
+EXIT_NOT_READY = 3
 
 
 def _input_error(c: "Child", rows: list[dict]) -> TeamError:
@@ -114,6 +124,8 @@ class Team:
     max_respawns: int = 5
     #: child name -> how often it was restarted
     respawns: dict[str, int] = field(default_factory=dict)
+    #: agents sign their messages with their own keys (False: nothing is signed, nothing checked)
+    sign_actions: bool = True
 
     def __post_init__(self):
         if self.layout not in ("process", "single"):
@@ -127,6 +139,11 @@ class Team:
         self.config_file = self.run_dir / "config.yaml"
         self.config_file.write_text(dump(self.cfg))
         self.outcome_key_file = new_key_file(self.run_dir / "outcome.key")
+        self.keys_dir = self.run_dir / "keys"
+        shutil.rmtree(self.keys_dir, ignore_errors=True)  # an earlier team's keys are not this one's
+        #: agent id -> its key file (none with sign_actions off)
+        self.agent_key_files = (new_agent_keys(self.keys_dir, [s.name for s in build_team(self.cfg)])
+                                if self.sign_actions else {})
         # checkpoints of an earlier team in this directory belong to another key and maybe another seed
         self.state_dir = self.run_dir / "state"
         shutil.rmtree(self.state_dir, ignore_errors=True)
@@ -154,15 +171,18 @@ class Team:
         ros_dir = config_dir() / "ros"
         logs = self.run_dir / "logs"
         key = {"outcome_key_file": str(self.outcome_key_file)}  # the world and the trust server only
+        if self.sign_actions:  # every agent's key: the world and the trust server check them
+            key["agent_key_dir"] = str(self.keys_dir)
+        state = {"checkpoint_dir": str(self.state_dir)}  # where a restarted node resumes from
         world = {"seed": self.seed, "first_run": self.first_run, "runs": self.runs, "rate_hz": float(self.rate_hz),
                  "run_dir": str(self.run_dir), **key, **self.world_params}
         extra_ready = ",".join(node for _, _, node in self.extra_children if node)
         if extra_ready:
             world["extra_ready_nodes"] = extra_ready
-        state = {"checkpoint_dir": str(self.state_dir)}  # where a restarted node resumes from
         children = [
-            Child("world", self._python("mhmr_world.node", self._ros_args(world, str(ros_dir / "world.yaml"), log_level="info")),
-                  logs / "world.log"),
+            Child("world", self._python("mhmr_world.node", self._ros_args({**world, **state}, str(ros_dir / "world.yaml"),
+                                                                          log_level="info")),
+                  logs / "world.log", restartable=True),
             Child("trust_server", self._python("trust_server.node", self._ros_args({**key, **state})),
                   logs / "trust_server.log", restartable=True),
             Child("allocator", self._python("allocator.node", self._ros_args(state)),
@@ -171,16 +191,22 @@ class Team:
         external = set(external_agents(self.cfg))
         specs = [s for s in build_team(self.cfg) if s.name not in external]
         if self.layout == "single" and specs:  # none when every agent is external
+            own_keys = {"agent_key_dir": str(self.keys_dir)} if self.sign_actions else {}
             argv = [sys.executable, "-c", "from mhmr_agents.node import main_single; main_single()",
-                    *self._ros_args({"agents": ",".join(s.name for s in specs), **state})]
+                    *self._ros_args({"agents": ",".join(s.name for s in specs), **state, **own_keys})]
             children.append(Child("agents", argv, logs / "agents.log", restartable=True))
         else:
             children += [Child(s.name, self._python("mhmr_agents.node",
-                                                    self._ros_args(state, remaps={"__ns": f"/{s.name}"})),
+                                                    self._ros_args({**state, **self._own_key(s.name)},
+                                                                   remaps={"__ns": f"/{s.name}"})),
                                logs / f"{s.name}.log", restartable=True) for s in specs]
         children += [Child(name, [*argv, *self._ros_args({})], logs / f"{name}.log")
                      for name, argv, _ in self.extra_children]
         return children
+
+    def _own_key(self, agent_id: str) -> dict:
+        """The parameter that hands ``agent_id``'s process its own key (none with signing off)."""
+        return {"agent_key_file": str(agent_key_path(self.keys_dir, agent_id))} if self.sign_actions else {}
 
     def start(self) -> None:
         self.children = self.plan()
@@ -206,6 +232,7 @@ class Team:
         behind. A second Ctrl-C (or a SIGTERM) while stopping does not cut the
         stop short: it is held back until every child is reaped.
         """
+        self._stopping = True  # a wait() in another thread must not respawn what this stops
         with _signals_deferred():
             for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
                 alive = [c for c in self.children if c.popen is not None and c.popen.poll() is None]
@@ -250,8 +277,10 @@ class Team:
             if code == EXIT_BAD_INPUT and not path.exists():
                 raise _input_error(world, rows)
             if code is not None and not path.exists():
-                raise TeamError(f"world exited with {_exit_status(code)} before run {run} finished; "
-                                f"log: {world.log_path}", rows, _tail(world.log_path))
+                if code in (0, EXIT_NOT_READY):  # it ended on its own account: a new one would do the same
+                    raise TeamError(f"world exited with {_exit_status(code)} before run {run} finished; "
+                                    f"log: {world.log_path}", rows, _tail(world.log_path))
+                self._restart_or_fail(world, rows, f" before run {run} finished")
             for c in self.children:
                 if c is not world and c.popen.poll() not in (None, 0):
                     self._restart_or_fail(c, rows)
@@ -261,16 +290,18 @@ class Team:
             time.sleep(0.05)
         return rows
 
-    def _restart_or_fail(self, c: Child, rows: list[dict]) -> None:
+    def _restart_or_fail(self, c: Child, rows: list[dict], when: str = "") -> None:
         """Start a dead team node again (one line on stderr), or raise TeamError
         when it may not be restarted or has used up max_respawns."""
         if c.popen.returncode == EXIT_BAD_INPUT:
             raise _input_error(c, rows)       # it would refuse the same input again
         status = _exit_status(c.popen.returncode)
         used = self.respawns.get(c.name, 0)
+        if getattr(self, "_stopping", False):
+            raise TeamError(f"{c.name} exited with {status}{when} while the team was being stopped", rows)
         if not (self.respawn and c.restartable) or used >= self.max_respawns:
             limit = f" after {used} restarts (max_respawns {self.max_respawns})" if used else ""
-            raise TeamError(f"{c.name} exited with {status}{limit}; log: {c.log_path}", rows, _tail(c.log_path))
+            raise TeamError(f"{c.name} exited with {status}{when}{limit}; log: {c.log_path}", rows, _tail(c.log_path))
         self.respawns[c.name] = used + 1
         if c.popen.returncode < 0:
             clean_dead_shared_memory(self.env)
@@ -355,7 +386,8 @@ def run_team(cfg: dict, args) -> list[dict]:
     try:
         team = Team(cfg, args.seed, args.first_run, args.runs, args.layout, args.rate or 0.0, args.domain,
                     args.run_dir, world_params={"realtime": True} if getattr(args, "realtime", False) else {},
-                    extra_children=extra_children_for(args, cfg), discovery=args.discovery)
+                    extra_children=extra_children_for(args, cfg), discovery=args.discovery,
+                    max_respawns=getattr(args, "max_respawns", 5))
         print(f"mhmr: team {cfg['team']['name']} ({len(build_team(cfg))} agents), model {cfg['trust']['model']}, "
               f"ROS_DOMAIN_ID={team.domain}, layout {args.layout}, logs in {team.run_dir / 'logs'}", file=sys.stderr)
         from .external import describe_external

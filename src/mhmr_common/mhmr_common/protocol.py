@@ -165,7 +165,7 @@ class TaskOutcome:
 #: by when. Every node sends it in its heartbeat; the world admits an agent only
 #: when its READY carries this very number. Raise it on any change an existing
 #: adapter would break on.
-AGENT_CONTRACT_VERSION = 1
+AGENT_CONTRACT_VERSION = 2
 
 
 #: ``AttemptDecision.reason`` (and the service reply's) of a trust server that has

@@ -113,7 +113,11 @@ class TeamNode(Node):
         msg = Heartbeat(node=self.get_fully_qualified_name(), run=run, step=step, state=state,
                         contract_version=AGENT_CONTRACT_VERSION)
         msg.header.stamp = self.get_clock().now().to_msg()
+        self.sign_heartbeat(msg)
         self._heartbeat.publish(msg)
+
+    def sign_heartbeat(self, msg: Heartbeat) -> None:
+        """Agents sign their READY (mhmr_common.agent_auth); other nodes do not."""
 
     @staticmethod
     def matched(requirements: Iterable[tuple[object, int]]) -> bool:

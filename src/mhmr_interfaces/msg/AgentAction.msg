@@ -22,3 +22,10 @@ uint8 action
 int32 poi_id
 # True for a PERFORM that should_attempt_task overrode (action is then ACTION_WAIT).
 bool refused
+# Per-agent message counter within a run, strictly increasing over every signed
+# message of this agent (actions, READY heartbeats, should_attempt_task requests);
+# the world rejects one it has seen, or one older than its replay window.
+uint64 sequence
+# HMAC-SHA256 with the agent's key over the canonical bytes of this action
+# (docs/agent_contract.md, "Keys and signatures"); 32 bytes. Empty = unsigned: dropped.
+uint8[] signature

@@ -21,3 +21,10 @@ uint8 state
 # world admits an agent only after a READY whose version equals its own; on a
 # mismatch it logs one line and ignores that agent's actions.
 uint16 contract_version
+
+# Agents only: the agent's message counter (as in AgentAction.sequence) and an
+# HMAC-SHA256 with its key over the READY's canonical bytes (docs/agent_contract.md,
+# "Keys and signatures"). The world admits an agent only by a READY signed so; other
+# nodes leave both empty.
+uint64 sequence
+uint8[] signature

@@ -41,6 +41,28 @@ and ours line up without ``/clock``. Step k is applied at t0 + (k+1) *
 count as missed); ``action_timeout_s`` does not apply. ``rate_hz`` is for
 faster-than-real-time runs and cannot be combined with it.
 
+Actions and READYs are authenticated when ``agent_key_dir`` is set (the
+orchestrator sets it; ``mhmr_common.agent_auth``): each must carry an HMAC
+with its agent's own key over its content, the run, the step and the agent's
+sequence number. An unsigned, forged, replayed or wrong-agent action (a
+genuine one of uav_1 on ``/uav_2/action``) is ignored like any action that
+cannot count (counted by reason, logged): that agent WAITs the step as if it
+had sent nothing. A READY without its agent's signature, or from an agent
+the team does not have, is refused in a log line and changes nothing: an
+admitted agent keeps its place.
+
+With ``checkpoint_dir`` set the world is restartable like the other nodes
+(``mhmr_world.resume``): after each step, before publishing it, it saves its
+core's state, the outcomes it is about to report, the outcome sequence number,
+the replay windows, the missed-step counts and the admitted agents; at the
+end of an episode a marker that the run is over. A restarted world latches
+the RESET again (readers ignore a RESET of their current run), waits until
+its readers have matched, and publishes the saved step again, the outcomes
+under a fresh sequence number (the old one may have been received). Readers
+drop a step they already have; agents send their action again when their
+writer matches the new world's reader. Trust it had not noted yet comes from
+the trust server's history.
+
 It also reads ``/trust/state``, as any evaluator could, to score the team's
 trust against the truth only it knows (``core.calibration``): every step's
 trust is noted in step order, and an episode's metrics go out once the trust
@@ -68,7 +90,7 @@ from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from mhmr_common import auth, convert, names
+from mhmr_common import agent_auth, auth, convert, names
 from mhmr_common.config import ConfigError, dump
 from mhmr_common.protocol import AGENT_CONTRACT_VERSION, ActionKind, AgentAction
 from mhmr_common.ros_glue import (HISTORY_QOS, LATCHED_QOS, STATE_DONE, STATE_READY, STATE_RUNNING, STEP_QOS,
@@ -77,6 +99,7 @@ from mhmr_common.team import build_team, external_agents, odom_agents
 
 from . import scene
 from .core import World
+from .resume import restore_world, world_state
 
 #: odometry as robots publish it: best effort matches best-effort and reliable writers alike
 ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -110,6 +133,9 @@ class WorldNode(TeamNode):
         self.declare_parameter("outcome_key_file", "", ParameterDescriptor(
             description="file with the run's key for signing /world/task_outcomes (set by the orchestrator); "
                         "empty = outcomes unsigned"))
+        self.declare_parameter("agent_key_dir", "", ParameterDescriptor(
+            description="directory with every agent's key (<agent>.key, set by the orchestrator) that its actions "
+                        "and READY must be signed with; empty = agent messages are not authenticated"))
         self.declare_parameter("extra_ready_nodes", "", ParameterDescriptor(
             description="comma-separated fully qualified names of further nodes (e.g. /recorder) that must be "
                         "READY before each episode"))
@@ -130,6 +156,10 @@ class WorldNode(TeamNode):
 
         self.specs = build_team(self.cfg)
         n = len(self.specs)
+        key_dir = p("agent_key_dir")
+        self.verifier = agent_auth.AgentVerifier(
+            agent_auth.read_agent_keys(key_dir, [s.name for s in self.specs]) if key_dir else None)
+        self.use_checkpoints("world")
         self.external = set(external_agents(self.cfg))
         #: the node that speaks for each agent (its heartbeat's ``node``)
         self.agent_nodes = [f"/{s.name}/{names.AGENT_NODE}" for s in self.specs]
@@ -153,9 +183,10 @@ class WorldNode(TeamNode):
         self._markers_of: tuple | None = None  # the POI states the last markers showed
         self.pose_pubs = [self.create_publisher(PoseStamped, names.agent_topic(s.name, names.AGENT_POSE), 10)
                           for s in self.specs]
-        for spec in self.specs:  # the topic tells whose action it is; the message must agree
-            self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
-                                     partial(self._on_action, index=spec.index), STEP_QOS)
+        # the topic tells whose action it is; the message must agree
+        self.action_subs = [self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
+                                                     partial(self._on_action, index=spec.index), STEP_QOS)
+                            for spec in self.specs]
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
         index_of = {s.name: s.index for s in self.specs}
         #: agent index -> map_from_odom (x, y, yaw) of the agents whose pose is their odometry
@@ -173,6 +204,7 @@ class WorldNode(TeamNode):
         self.required = [(self.state_pub, 2), (self.control_pub, n - len(self.external) + 2), (self.outcomes_pub, 1)]
 
         self.ready: dict[str, int] = {}
+        self._said_ready: set[tuple[str, str, int]] = set()  # (node, reason, run) of refused READYs, logged once
         #: agents admitted to the current run (a READY with our contract version)
         self.admitted: set[int] = set()
         #: node -> contract version of its last refused READY (logged once per version)
@@ -191,7 +223,9 @@ class WorldNode(TeamNode):
         self.deadline = 0.0
         self.next_step_at = 0.0
         self.waiting_since = time.monotonic()
-        self._start_run(self.run)
+        #: after a restart: the outcomes of the saved step, to publish again once readers matched
+        self.resend: tuple | None = None
+        self._resume_or_start()
         # the tick only finds timed-out agents and paces --rate; without a rate
         # cap a coarse one spares the lockstep a wake-up every 5 ms
         self.wall_timer(0.005 if self.rate_hz > 0 or self.realtime else 0.02, self._tick)
@@ -204,25 +238,106 @@ class WorldNode(TeamNode):
         self.waiting_since = time.monotonic()
         self.admitted, self.rejoining, self.ignored, self._said = set(), set(), Counter(), set()
         self.odom, self.odom_rejected = {}, Counter()
+        self.verifier.forget_run(run)
         self.new_run()
         msg = EpisodeControl(command=EpisodeControl.COMMAND_RESET, run=run, seed=self.seed, config_yaml=dump(self.cfg))
         msg.header.stamp = sim_stamp(0, self.step_duration_s, time.time_ns() if self.realtime else 0)
         self.control_pub.publish(msg)
         self.get_logger().info(f"run {run}: waiting for {len(self.expected_nodes)} nodes to be ready")
 
+    def _resume_or_start(self) -> None:
+        """Start the first run, or carry on where an earlier world process of
+        this team stopped (its checkpoint: mid-episode, or after a run ended)."""
+        latest = self.checkpoint.latest() if self.checkpoint is not None else None
+        last_run = self.first_run + self.runs - 1
+        if latest is None or not self.first_run <= latest[0] <= last_run:
+            self._start_run(self.first_run)
+            return
+        run, step, state = latest
+        if state.get("ended"):
+            self.get_logger().warning(f"run {run}: resumed after its end")
+            if run < last_run:
+                self._start_run(run + 1)
+            else:  # every run is over: say so again, and exit
+                self.control_pub.publish(EpisodeControl(command=EpisodeControl.COMMAND_STOP, run=run, seed=self.seed))
+                self.finish(0)
+            return
+        self._start_run(run)  # the RESET again, latched: a node restarted later needs it
+        self.world = restore_world(self.cfg, self.seed, run, state["world"])
+        self.world.use_reported_poses(self.map_from_odom)
+        self.outcome_sequence = state["outcome_sequence"]
+        self.missed = list(state["missed"])
+        self.admitted, self.rejoining = set(state["admitted"]), set(state["rejoining"])
+        self.ignored, self.odom_rejected, self._said = state["ignored"], state["odom_rejected"], state["said"]
+        self.verifier.load_state_dict(state["verifier"])
+        self.origin_ns = state["origin_ns"]
+        # the same wall-clock schedule (--realtime): step 0 was at origin_ns
+        self.anchor = time.monotonic() - (time.time_ns() - self.origin_ns) * 1e-9
+        self.trust_states, self.ending_at, self.actions = {}, None, {}
+        self.resend = tuple(state["outcomes"])
+        self.waiting_since = time.monotonic()
+        self.get_logger().warning(f"run {run}: resumed from the checkpoint of step {step}")
+
+    def _save(self, outcomes) -> None:
+        """What _resume_or_start needs to go on after this step (called before it is published)."""
+        if self.checkpoint is None:
+            return
+        self.checkpoint.save(self.run, self.world.step, {
+            "world": world_state(self.world), "outcomes": tuple(outcomes), "outcome_sequence": self.outcome_sequence,
+            "missed": list(self.missed), "admitted": set(self.admitted), "rejoining": set(self.rejoining),
+            "ignored": self.ignored, "odom_rejected": self.odom_rejected, "said": self._said,
+            "verifier": self.verifier.state_dict(), "origin_ns": self.origin_ns})
+
+    def _resend_saved_step(self) -> None:
+        """After a restart: the saved step again, once readers have matched (or
+        startup_timeout_s is up: a reader may be restarting too)."""
+        if not self.matched(self.required) and time.monotonic() - self.waiting_since < self.startup_timeout_s:
+            return
+        outcomes, self.resend = self.resend, None
+        stamp = self._stamp(0)
+        self.pois_pub.publish(convert.world_state_to_msg(self.world.snapshot(), self.specs, stamp))
+        self.map_pub.publish(scene.occupancy_grid(self.world.obstacles, self.world.resolution, stamp))
+        self._markers_of = None
+        self.heartbeat(self.run, self.world.step, STATE_RUNNING)
+        self.get_logger().info(f"run {self.run}: stepping again from step {self.world.step}")
+        self._publish_step(outcomes)
+
     def _on_heartbeat(self, msg: Heartbeat) -> None:
         if msg.state != STATE_READY:
             return
         agent = self.agent_of_node.get(msg.node)
+        if agent is None:
+            if msg.node.endswith("/" + names.AGENT_NODE) and msg.node not in self.refused:
+                self.get_logger().error(
+                    f"{msg.node} refused: team {self.cfg['team']['name']} has no agent "
+                    f"{msg.node.rsplit('/', 2)[-2]!r} (agents: {', '.join(s.name for s in self.specs)})")
+                self.refused[msg.node] = -1
+                return
+            if not msg.node.endswith("/" + names.AGENT_NODE):
+                self.ready[msg.node] = msg.run  # the trust server, the allocator, a recorder
+            return
+        name = self.specs[agent].name
+        reason = self.verifier.check_ready(name, msg.run, msg.node, msg.contract_version, msg.sequence,
+                                           bytes(msg.signature))
         if msg.contract_version != AGENT_CONTRACT_VERSION:
             if self.refused.get(msg.node) != msg.contract_version:
                 self.get_logger().error(
                     f"{msg.node} refused: it keeps agent contract version {msg.contract_version}, this world "
                     f"version {AGENT_CONTRACT_VERSION} (docs/agent_contract.md); not admitted")
                 self.refused[msg.node] = msg.contract_version
-            self.ready.pop(msg.node, None)
-            if agent is not None:
+            if reason is None:  # the agent itself says so: it leaves
+                self.ready.pop(msg.node, None)
                 self.admitted.discard(agent)
+            return
+        if reason is not None:
+            if reason == auth.REPLAYED and (agent in self.admitted or self.ready.get(msg.node) == msg.run):
+                return  # a latched copy of the READY we took (a restarted world hears it again)
+            said = (msg.node, reason, msg.run)
+            if said not in self._said_ready:
+                self._said_ready.add(said)
+                place = f"{name} keeps its place" if agent in self.admitted else "not admitted"
+                self.get_logger().error(f"{msg.node} refused: READY for run {msg.run} {reason} (it must be signed "
+                                        f"with {name}'s key, docs/agent_contract.md); {place}")
             return
         self.refused.pop(msg.node, None)
         self.ready[msg.node] = msg.run
@@ -274,9 +389,12 @@ class WorldNode(TeamNode):
         world = self.world
         k = world.step
         stamp = self._stamp(k)
+        # step 0 has no previous step to report on
+        outcomes_msg = self._signed(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp)) if k > 0 else None
+        self._save(outcomes)  # before anything goes out: a restarted world re-sends, never skips
         self.clock_pub.publish(Clock(clock=stamp))
-        if k > 0:  # step 0 has no previous step to report on
-            self.outcomes_pub.publish(self._signed(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp)))
+        if outcomes_msg is not None:
+            self.outcomes_pub.publish(outcomes_msg)
         snapshot = world.snapshot()
         self.state_pub.publish(convert.world_state_to_msg(snapshot, self.specs, stamp))
         self._publish_scene(snapshot, stamp)
@@ -356,12 +474,14 @@ class WorldNode(TeamNode):
                              **metrics)
         msg.header.stamp = self._stamp(self.world.step)
         msg.header.frame_id = names.MAP_FRAME
-        self.metrics_pub.publish(msg)
         if self.run_dir is not None:
             path = self.run_dir / f"metrics_run{self.run}.json"
             tmp = path.with_suffix(".tmp")
             tmp.write_text(json.dumps(row))
             os.replace(tmp, path)  # the orchestrator never reads half a file
+        if self.checkpoint is not None:  # after the file: a world restarted before this ends the run again
+            self.checkpoint.save(self.run, self.world.step, {"ended": True})
+        self.metrics_pub.publish(msg)
         self.get_logger().info(f"run {self.run}: done after {self.world.step} steps, "
                                f"success rate {metrics['success_rate']:.2f}")
         if self.odom_rejected:
@@ -397,6 +517,12 @@ class WorldNode(TeamNode):
         spec = self.specs[index]
         if world is None:
             return  # between episodes: nothing to count it against
+        reason = self.verifier.check_action(spec.name, msg.run, msg.step, msg.sequence, msg.agent, msg.agent_id,
+                                            msg.action, msg.poi_id, msg.refused, bytes(msg.signature))
+        if reason is not None:  # the agent's step goes on as if it had sent nothing
+            self._ignore(reason, index, f"{reason} (run {msg.run}, step {msg.step}, sequence {msg.sequence}): "
+                                        f"an action must be signed with {spec.name}'s own key")
+            return
         if msg.agent != index or msg.agent_id != spec.name:
             self._ignore("malformed", index, f"it says agent {msg.agent} {msg.agent_id!r}, the topic is "
                                              f"agent {index} {spec.name!r}")
@@ -454,7 +580,7 @@ class WorldNode(TeamNode):
 
     def _maybe_apply(self, timed_out: bool = False) -> None:
         world = self.world
-        if world is None or self.ending_at is not None:
+        if world is None or self.ending_at is not None or self.resend is not None:
             return
         active = [i for i in range(len(self.specs)) if not world.lost[i]]
         if not timed_out and any(i not in self.actions for i in active):
@@ -498,7 +624,9 @@ class WorldNode(TeamNode):
                 self.finish(3)
             return
         now = time.monotonic()
-        if self.ending_at is not None:
+        if self.resend is not None:
+            self._resend_saved_step()
+        elif self.ending_at is not None:
             if now >= self.ending_at:
                 self._end_episode()
         elif now >= self.deadline:

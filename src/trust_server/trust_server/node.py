@@ -14,6 +14,13 @@ above the last accepted one (a replay), is dropped before it can touch trust
 or the step barrier, counted, and logged (a warning at most once a second,
 with the running count, and a summary at the end of the run).
 
+should_attempt_task requests are authenticated when ``agent_key_dir`` is set
+(the orchestrator sets it; ``mhmr_common.agent_auth``): a request must be
+signed with the key of the agent it names, under a sequence number not used
+before, or the reply is ``attempt = false``, reason ``unauthenticated``
+(counted by reason, logged at most once a second and summed up at the end),
+so no other process can learn or use up an agent's decisions.
+
 With ``checkpoint_dir`` set (the orchestrator sets it) the server is
 restartable: after computing trust k and before publishing it, it saves what
 resuming needs (``mhmr_common.checkpoint``): the core's state, the verifier's,
@@ -41,7 +48,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from mhmr_common import auth, convert, names
+from mhmr_common import agent_auth, auth, convert, names
 from mhmr_common.protocol import NOT_READY
 from mhmr_common.ros_glue import HISTORY_QOS, LATCHED_QOS, STEP_QOS, TeamNode, spin_nodes, use_sim_time
 from mhmr_common.team import build_team
@@ -65,6 +72,13 @@ class TrustServerNode(TeamNode):
                         "orchestrator); empty = outcomes are not authenticated"))
         key_file = self.get_parameter("outcome_key_file").value
         self.verifier = auth.OutcomeVerifier(auth.read_key_file(key_file) if key_file else None)
+        self.declare_parameter("agent_key_dir", "", ParameterDescriptor(
+            description="directory with every agent's key (<agent>.key, set by the orchestrator) that its "
+                        "should_attempt_task requests must be signed with; empty = requests are not authenticated"))
+        key_dir = self.get_parameter("agent_key_dir").value
+        self.request_verifier = agent_auth.AgentVerifier(
+            agent_auth.read_agent_keys(key_dir, [s.name for s in self.specs]) if key_dir else None)
+        self.requests_rejected: dict[str, int] = {}
         self.use_checkpoints("trust server")
         # with history, so that a restarted allocator or agent can catch up on trust too
         self.state_pub = self.create_publisher(TrustState, names.TRUST_STATE, HISTORY_QOS)
@@ -98,6 +112,8 @@ class TrustServerNode(TeamNode):
         if msg.command == EpisodeControl.COMMAND_STOP:
             if self.verifier.rejected_total:
                 self.get_logger().warning(f"task outcomes: {self.verifier.summary()} in total")
+            if self.requests_rejected:
+                self.get_logger().warning(f"should_attempt_task: {self._requests_summary()} in total")
             self.finish(0)
         elif msg.command == EpisodeControl.COMMAND_RESET and msg.run != self.run:
             self.run, self.seed = int(msg.run), int(msg.seed)
@@ -126,6 +142,8 @@ class TrustServerNode(TeamNode):
         self.verifier.last_sequence = dict(state["last_sequence"])
         self.verifier.rejected = dict(state["rejected"])
         self.resumed_sequences = dict(state["last_sequence"])
+        self.request_verifier.load_state_dict(state.get("request_windows", {}))
+        self.requests_rejected = dict(state.get("requests_rejected", {}))
         self.redelivered = set()
         self.snapshot = state["snapshot"]
         self.next_step = int(state["next_step"])
@@ -137,6 +155,7 @@ class TrustServerNode(TeamNode):
         (``trust_state``: the step's TrustState, serialized)."""
         return {"seed": self.seed, "model": self.model, "core": self.core.state_dict(),
                 "last_sequence": dict(self.verifier.last_sequence), "rejected": dict(self.verifier.rejected),
+                "request_windows": self.request_verifier.state_dict(), "requests_rejected": dict(self.requests_rejected),
                 "snapshot": self.snapshot, "next_step": self.next_step, "trust_state": trust_state}
 
     def _announce(self) -> None:
@@ -275,6 +294,19 @@ class TrustServerNode(TeamNode):
             response.errors = ["the trust server has no episode yet"]
             return response
         agent = self.index_of.get(request.agent_id, -1)
+        if agent >= 0:
+            reason = self.request_verifier.check_request(request.agent_id, request.run, request.step,
+                                                         request.sequence, request.poi_id, bytes(request.signature))
+            if reason is not None:
+                self.requests_rejected[reason] = self.requests_rejected.get(reason, 0) + 1
+                self.get_logger().warning(
+                    f"should_attempt_task for {request.agent_id} (run {request.run}, step {request.step}, sequence "
+                    f"{request.sequence}) refused: {reason}; {self._requests_summary()} so far",
+                    throttle_duration_sec=1.0)
+                response.attempt, response.reason = False, agent_auth.UNAUTHENTICATED
+                response.errors = [f"signature: {reason}: a request must be signed with {request.agent_id}'s key "
+                                   f"(docs/agent_contract.md, \"Keys and signatures\")"]
+                return response
         decision = self.core.should_attempt(agent, int(request.poi_id), int(request.step), self.snapshot)
         if agent < 0:
             decision_errors = [f"agent_id: unknown agent {request.agent_id!r} (allowed: {', '.join(self.index_of)})"]
@@ -287,6 +319,11 @@ class TrustServerNode(TeamNode):
         response.better_agent = self.specs[decision.better_agent].name if 0 <= decision.better_agent < len(self.specs) else ""
         response.errors = decision_errors
         return response
+
+
+    def _requests_summary(self) -> str:
+        parts = ", ".join(f"{reason} {count}" for reason, count in sorted(self.requests_rejected.items()))
+        return f"{sum(self.requests_rejected.values())} rejected ({parts})"
 
 
 def main(args: list[str] | None = None) -> None:
