@@ -10,11 +10,15 @@ Measured side by side in one run, on this machine:
   publishes step k, N echo nodes answer k, the ticker waits for all N answers,
   and nothing else happens.
 
+- the real system once more with agent signing and the world's checkpoint
+  switched off (``unsigned``): what the two cost (issue: <= 10% of steps/s);
+
 - the interface floor (``interface_floor.py``): the same topics, message
   types, sizes and QoS over the same four hops with no logic at all, an upper
   bound (up to noise) for any implementation of this interface in rclpy here.
 
-It prints steps/s of each, the ratio real / bare (the issue's target: >= 0.5),
+It prints steps/s of each, the cost of signing and the world's checkpoint
+(1 - real / unsigned), the ratio real / bare (the issue's target: >= 0.5),
 and where the gap is: floor / bare (what the interface costs) and real / floor
 (what the logic, conversions and checkpoints cost).
 
@@ -92,12 +96,14 @@ def bare_barrier(n_agents: int, layout: str, steps: int, workdir: Path) -> float
 _STAMP = re.compile(r"\[(\d+\.\d+)\] \[world\]: run 0: (all nodes ready, stepping|done after (\d+) steps)")
 
 
-def real_team(team: str, model: str, layout: str, steps: int, workdir: Path) -> float:
+def real_team(team: str, model: str, layout: str, steps: int, workdir: Path, signed: bool = True) -> float:
     """Steps/s of one real episode of ``steps`` steps (POIs made unreachable
-    in time is not needed: max_steps caps it and the log gives the count)."""
+    in time is not needed: max_steps caps it and the log gives the count).
+    ``signed=False``: agents sign nothing and the world keeps no checkpoint."""
     cfg = load_config(team, model, overrides={"world": {"max_steps": steps}})
-    run_dir = workdir / f"team_{layout}"
-    with Team(cfg, seed=1, runs=1, layout=layout, run_dir=run_dir) as t:
+    run_dir = workdir / f"team_{layout}_{'signed' if signed else 'unsigned'}"
+    with Team(cfg, seed=1, runs=1, layout=layout, run_dir=run_dir, sign_actions=signed,
+              world_checkpoint=signed) as t:
         t.wait(timeout_s=900)
     start = done = None
     count = 0
@@ -125,7 +131,9 @@ def main() -> int:
             bare = bare_barrier(n_agents, layout, args.steps, Path(tmp))
             floor = interface_floor(args.team, layout, args.steps)
             real = real_team(args.team, args.model, layout, args.steps, Path(tmp))
-            print(f"layout {layout:7s}  real {real:7.1f}  floor {floor:7.1f}  bare barrier {bare:7.1f} steps/s   "
+            unsigned = real_team(args.team, args.model, layout, args.steps, Path(tmp), signed=False)
+            print(f"layout {layout:7s}  real {real:7.1f}  unsigned {unsigned:7.1f}  floor {floor:7.1f}  "
+                  f"bare barrier {bare:7.1f} steps/s   signing+world checkpoint cost {1 - real / unsigned:6.1%}   "
                   f"ratio real/bare {real / bare:.2f}   floor/bare {floor / bare:.2f}   real/floor {real / floor:.2f}",
                   flush=True)
     return 0

@@ -42,7 +42,8 @@ def test_ros_steps_prints_the_three_rates_and_their_ratios():
     assert out.returncode == 0, out.stderr[-2000:]
     line = next((l for l in out.stdout.splitlines() if l.startswith("layout single")), None)
     assert line is not None, out.stdout
-    for label in ("real", "floor", "bare barrier"):
+    for label in ("real", "unsigned", "floor", "bare barrier"):
         assert re.search(rf"{label}\s+\d+\.\d", line), line
     for ratio in ("real/bare", "floor/bare", "real/floor"):
         assert re.search(rf"{ratio} \d+\.\d\d", line), line
+    assert re.search(r"signing\+world checkpoint cost +-?\d+\.\d%", line), line

@@ -137,7 +137,11 @@ def test_fields_mirror_protocol_records(generated):
         assert metrics[name] == "double", name
     assert metrics["seed"] == "uint64"
     assert fields["ShouldAttemptTask_Request"] == {
-        "agent_id": "string", "poi_id": "uint32", "step": "uint32"}
+        "agent_id": "string", "poi_id": "uint32", "step": "uint32", "run": "uint32", "sequence": "uint64",
+        "signature": "sequence<uint8>"}
+    # signed agent messages (docs/agent_contract.md, "Keys and signatures")
+    for msg in ("AgentAction", "Heartbeat"):
+        assert fields[msg]["sequence"] == "uint64" and fields[msg]["signature"] == "sequence<uint8>", msg
     assert fields["ShouldAttemptTask_Response"] == {
         "attempt": "boolean", "trust": "double", "threshold": "double", "reason": "string",
         "better_agent": "string", "errors": "sequence<string>"}

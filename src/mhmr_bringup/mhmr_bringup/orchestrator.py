@@ -126,6 +126,8 @@ class Team:
     respawns: dict[str, int] = field(default_factory=dict)
     #: agents sign their messages with their own keys (False: nothing is signed, nothing checked)
     sign_actions: bool = True
+    #: the world saves a checkpoint every step, so that it can be restarted (False: bench/ros_steps.py's baseline)
+    world_checkpoint: bool = True
 
     def __post_init__(self):
         if self.layout not in ("process", "single"):
@@ -179,8 +181,10 @@ class Team:
         extra_ready = ",".join(node for _, _, node in self.extra_children if node)
         if extra_ready:
             world["extra_ready_nodes"] = extra_ready
+        if self.world_checkpoint:
+            world.update(state)
         children = [
-            Child("world", self._python("mhmr_world.node", self._ros_args({**world, **state}, str(ros_dir / "world.yaml"),
+            Child("world", self._python("mhmr_world.node", self._ros_args(world, str(ros_dir / "world.yaml"),
                                                                           log_level="info")),
                   logs / "world.log", restartable=True),
             Child("trust_server", self._python("trust_server.node", self._ros_args({**key, **state})),

@@ -117,6 +117,7 @@ class TrustServerNode(TeamNode):
             self.finish(0)
         elif msg.command == EpisodeControl.COMMAND_RESET and msg.run != self.run:
             self.run, self.seed = int(msg.run), int(msg.seed)
+            self.request_verifier.forget_run(self.run)
             self.core = TrustServerCore(self.cfg, self.specs, self.seed, self.run)
             self.snapshot = None
             self.next_step = 0              # the step whose trust we publish next
