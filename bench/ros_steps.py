@@ -11,7 +11,13 @@ Measured side by side in one run, on this machine:
   and nothing else happens.
 
 - the real system once more with agent signing and the world's checkpoint
-  switched off (``unsigned``): what the two cost (issue: <= 10% of steps/s);
+  switched off (``unsigned``): what the two cost (issue: <= 10% of steps/s).
+  On a shared machine one episode each is noise; ``--repeats N`` alternates
+  the two N times and keeps the best of each. Beside it, the same work done
+  in-process per step (every agent signs its action, the world checks them,
+  a request is signed and checked, the world pickles and commits its
+  checkpoint), as a share of the real step time: a number the load of other
+  processes does not move;
 
 - the interface floor (``interface_floor.py``): the same topics, message
   types, sizes and QoS over the same four hops with no logic at all, an upper
@@ -33,8 +39,16 @@ import sys
 import tempfile
 from pathlib import Path
 
+import pickle
+import secrets
+import time
+
 from mhmr_bringup.orchestrator import Team
+from mhmr_common import agent_auth
+from mhmr_common.checkpoint import Checkpoint
 from mhmr_common.config import load_config
+from mhmr_lab.episode import Episode
+from mhmr_world.resume import world_state
 from mhmr_common.team import build_team
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -116,24 +130,64 @@ def real_team(team: str, model: str, layout: str, steps: int, workdir: Path, sig
     return count / (done - start)
 
 
+def signing_and_checkpoint_us(team: str, model: str, workdir: Path, steps: int = 200) -> float:
+    """Microseconds per step of what signing and the world's checkpoint add, in
+    one process: each agent signs its action and the world checks it, one
+    should_attempt_task request is signed and checked, the world pickles its
+    state and commits it (mhmr_world.node._save). Measured on an episode's
+    real states (the batch engine steps the world in between, untimed), in
+    CPU time of this process."""
+    cfg = load_config(team, model, overrides={"world": {"max_steps": steps}})
+    episode = Episode(cfg, 1, 0)
+    specs = episode.specs
+    keys = {s.name: secrets.token_bytes(32) for s in specs}
+    signers = {s.name: agent_auth.AgentSigner(keys[s.name]) for s in specs}
+    world_gate, trust_gate = agent_auth.AgentVerifier(keys), agent_auth.AgentVerifier(keys)
+    checkpoint = Checkpoint(workdir / "bench_world.sqlite")
+    spent, counted = 0.0, 0
+    while not episode.world.done:
+        episode.step()
+        world, k = episode.world, episode.world.step
+        start = time.process_time()  # CPU time: what other processes' load does not inflate
+        for s in specs:
+            seq, sig = signers[s.name].action(0, k, s.index, s.name, 0, int(world.target[s.index]), False)
+            assert world_gate.check_action(s.name, 0, k, seq, s.index, s.name, 0, int(world.target[s.index]),
+                                           False, sig) is None
+        seq, sig = signers[specs[0].name].request(0, k, specs[0].name, 0)
+        assert trust_gate.check_request(specs[0].name, 0, k, seq, 0, sig) is None
+        checkpoint.save(0, k, {"world": world_state(world), "outcomes": (), "outcome_sequence": k,
+                               "missed": [0] * len(specs), "admitted": set(range(len(specs))),
+                               "verifier": world_gate.state_dict()})
+        spent += time.process_time() - start
+        counted += 1
+    checkpoint.close()
+    return spent / counted * 1e6
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--team", default="10h10r")
     parser.add_argument("--model", default="ect")
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--layouts", default="process,single")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="real episodes with and without signing, alternated; the best of each is shown")
     args = parser.parse_args()
     n_agents = len(build_team(load_config(args.team, args.model)))
     print(f"team {args.team} ({n_agents} agents), model {args.model}, {args.steps} steps, "
           f"{os.cpu_count()} cores, executor EventsExecutor")
     with tempfile.TemporaryDirectory(prefix="mhmr-bench-") as tmp:
+        in_process_us = signing_and_checkpoint_us(args.team, args.model, Path(tmp))
         for layout in args.layouts.split(","):
             bare = bare_barrier(n_agents, layout, args.steps, Path(tmp))
             floor = interface_floor(args.team, layout, args.steps)
-            real = real_team(args.team, args.model, layout, args.steps, Path(tmp))
-            unsigned = real_team(args.team, args.model, layout, args.steps, Path(tmp), signed=False)
+            real = unsigned = 0.0
+            for _ in range(max(1, args.repeats)):
+                real = max(real, real_team(args.team, args.model, layout, args.steps, Path(tmp)))
+                unsigned = max(unsigned, real_team(args.team, args.model, layout, args.steps, Path(tmp), signed=False))
             print(f"layout {layout:7s}  real {real:7.1f}  unsigned {unsigned:7.1f}  floor {floor:7.1f}  "
-                  f"bare barrier {bare:7.1f} steps/s   signing+world checkpoint cost {1 - real / unsigned:6.1%}   "
+                  f"bare barrier {bare:7.1f} steps/s   signing+world checkpoint cost {1 - real / unsigned:6.1%} "
+                  f"(in-process {in_process_us:.0f} us/step = {in_process_us * real / 1e6:.1%} of a real step)   "
                   f"ratio real/bare {real / bare:.2f}   floor/bare {floor / bare:.2f}   real/floor {real / floor:.2f}",
                   flush=True)
     return 0
