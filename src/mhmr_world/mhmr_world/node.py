@@ -183,10 +183,9 @@ class WorldNode(TeamNode):
         self._markers_of: tuple | None = None  # the POI states the last markers showed
         self.pose_pubs = [self.create_publisher(PoseStamped, names.agent_topic(s.name, names.AGENT_POSE), 10)
                           for s in self.specs]
-        # the topic tells whose action it is; the message must agree
-        self.action_subs = [self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
-                                                     partial(self._on_action, index=spec.index), STEP_QOS)
-                            for spec in self.specs]
+        for spec in self.specs:  # the topic tells whose action it is; the message must agree
+            self.create_subscription(AgentActionMsg, names.agent_topic(spec.name, names.AGENT_ACTION),
+                                     partial(self._on_action, index=spec.index), STEP_QOS)
         self.create_subscription(Heartbeat, names.HEARTBEAT, self._on_heartbeat, LATCHED_QOS)
         index_of = {s.name: s.index for s in self.specs}
         #: agent index -> map_from_odom (x, y, yaw) of the agents whose pose is their odometry
@@ -389,8 +388,9 @@ class WorldNode(TeamNode):
         world = self.world
         k = world.step
         stamp = self._stamp(k)
-        # step 0 has no previous step to report on
-        outcomes_msg = self._signed(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp)) if k > 0 else None
+        outcomes_msg = None  # step 0 has no previous step to report on
+        if k > 0:
+            outcomes_msg = self._signed(convert.outcomes_to_msg(outcomes, self.specs, self.run, k - 1, stamp))
         self._save(outcomes)  # before anything goes out: a restarted world re-sends, never skips
         self.clock_pub.publish(Clock(clock=stamp))
         if outcomes_msg is not None:
