@@ -37,7 +37,7 @@ BAD = {5: "not a number", 9: "off the map", 13: "inside an obstacle", 17: "too f
 YAW = 0.7
 
 SCRIPTED_UGV = r'''
-import json, sys
+import hashlib, hmac, json, sys, time
 import rclpy
 from mhmr_interfaces.msg import AgentAction, AgentView, EpisodeControl, Heartbeat
 from nav_msgs.msg import Odometry
@@ -50,7 +50,13 @@ latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 beat = node.create_publisher(Heartbeat, "/mhmr/heartbeat", latched)
 act = node.create_publisher(AgentAction, "action", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
 odom = node.create_publisher(Odometry, "odom", 10)
-state = {"run": None, "started": False, "pending": None}
+state = {"run": None, "started": False, "pending": None, "sequence": 0}
+key = open(sys.argv[2], "rb").read()   # ugv_1's key (docs/agent_contract.md, "Keys and signatures")
+
+def signed(text):
+    state["sequence"] = max(state["sequence"] + 1, time.time_ns() // 1000)
+    text = text.replace("SEQ", str(state["sequence"]))
+    return state["sequence"], hmac.new(key, text.encode(), hashlib.sha256).digest()
 
 def on_control(msg):
     if msg.command == EpisodeControl.COMMAND_RESET:
@@ -60,7 +66,9 @@ def on_control(msg):
 
 def ready():
     if state["run"] is not None and not state["started"] and act.get_subscription_count():
-        beat.publish(Heartbeat(node="/ugv_1/agent", run=state["run"], state=Heartbeat.STATE_READY, contract_version=1))
+        seq, sig = signed(f"mhmr-ready-v1 run={state['run']} node=/ugv_1/agent contract_version=2 sequence=SEQ")
+        beat.publish(Heartbeat(node="/ugv_1/agent", run=state["run"], state=Heartbeat.STATE_READY, contract_version=2,
+                               sequence=seq, signature=sig))
 
 def on_view(view):
     if state["run"] is None or view.run != state["run"]:
@@ -82,7 +90,11 @@ def on_view(view):
 def send():
     flush.cancel()
     if state["pending"] is not None:
-        act.publish(state["pending"])
+        msg = state["pending"]
+        msg.sequence, msg.signature = signed(f"mhmr-action-v1 run={msg.run} step={msg.step} sequence=SEQ "
+                                             f"agent={msg.agent} agent_id=ugv_1 action={msg.action} "
+                                             f"poi_id={msg.poi_id} refused=0")
+        act.publish(msg)
         state["pending"] = None
 
 node.create_subscription(EpisodeControl, "/world/episode", on_control, latched)
@@ -161,7 +173,8 @@ def test_world_trajectory_follows_accepted_odometry(tmp_path):
     out = tmp_path / "odom.mcap"
     run_dir = tmp_path / "run"
     with Team(cfg, SEED, 0, 1, run_dir=run_dir, extra_children=[recorder_child(out, cfg)]) as team:
-        ugv = subprocess.Popen([sys.executable, str(script), str(path_file)], env=team.env, stdin=subprocess.DEVNULL,
+        ugv = subprocess.Popen([sys.executable, str(script), str(path_file), str(team.agent_key_files["ugv_1"])],
+                               env=team.env, stdin=subprocess.DEVNULL,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
         try:
             rows = team.wait(timeout_s=240)
