@@ -7,7 +7,7 @@ hold no key, attack it while the episode runs:
 - the outcome forger publishes on ``/world/task_outcomes``: unsigned claims
   that uav_1 succeeded at performance 1.0, the same claims with a made-up
   signature, and replays of genuine messages it captured;
-- the action rogue, on every fifth step as soon as the world's state is out
+- the action rogue, on every fifth step or so, as soon as the world's state is out
   (before the real agent can act), publishes an unsigned PERFORM for uav_1,
   the same with a made-up signature, a replay of a genuine uav_1 action of an
   earlier step, a genuine uav_1 action on ``/ugv_1/action``, and an unsigned
@@ -33,8 +33,8 @@ from mhmr_common.config import load_config
 from mhmr_common.ros_env import child_environment
 
 SEED = 11
-RATE_HZ = 15.0          # each step stays open a while; 120 steps: the rogues act mid-episode
-MAX_STEPS = 120
+RATE_HZ = 15.0          # each step stays open a while; 200 steps: the rogues act mid-episode,
+MAX_STEPS = 200         # even when a loaded machine starts them late
 EPISODE_TIMEOUT_S = 240.0
 
 FORGER = r'''
@@ -127,7 +127,7 @@ def claim(node_name, version):
     return Heartbeat(node=node_name, run=states[-1].run, state=Heartbeat.STATE_READY, contract_version=version)
 
 sent = {"unsigned": 0, "bad_signature": 0, "replay": 0, "wrong_agent": 0, "request": 0}
-rounds, handled, claimed = 0, 0, False
+rounds, handled, claimed, next_step = 0, 0, False, 10
 deadline = time.monotonic() + 240.0
 while rclpy.ok() and not done and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.01)
@@ -135,8 +135,9 @@ while rclpy.ok() and not done and time.monotonic() < deadline:
         continue
     state = states[-1]
     handled = len(states)
-    if rounds >= ROUNDS or state.step < 10 or state.step % 5 or len(genuine) < 5 or not client.service_is_ready():
+    if rounds >= ROUNDS or state.step < next_step or len(genuine) < 5 or not client.service_is_ready():
         continue
+    next_step = state.step + 5   # every fifth step (a loaded rogue may see only the latest of several)
     # at once, before the real uav_1 has its view of this step
     uav.publish(forged(state, b""))
     uav.publish(forged(state, os.urandom(32)))
@@ -204,7 +205,7 @@ def test_forged_replayed_and_cross_agent_messages_change_nothing(signing, tmp_pa
         rows = team.wait(timeout_s=EPISODE_TIMEOUT_S)
         logs = {name: team.child(name).log_path.read_text(errors="replace") for name in ("world", "trust_server")}
         # they end once they have seen the metrics
-        outputs = ["".join(line_waiter(proc, None, timeout=60.0)) for proc in (forger, rogue)]
+        outputs = ["".join(line_waiter(proc, None, timeout=120.0)) for proc in (forger, rogue)]
     for proc in (forger, rogue):
         proc.wait(10)
     report, attack = rogue_report(outputs[0]), rogue_report(outputs[1])
