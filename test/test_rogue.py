@@ -203,9 +203,10 @@ def test_forged_replayed_and_cross_agent_messages_change_nothing(signing, tmp_pa
         forger = spawn(FORGER, str(ROUNDS), env=env)  # stopped by the fixture, pass or fail
         rogue = spawn(ACTION_ROGUE, str(ROUNDS), env=env)
         rows = team.wait(timeout_s=EPISODE_TIMEOUT_S)
-        logs = {name: team.child(name).log_path.read_text(errors="replace") for name in ("world", "trust_server")}
         # they end once they have seen the metrics
         outputs = ["".join(line_waiter(proc, None, timeout=120.0)) for proc in (forger, rogue)]
+    # after the stop: the trust server writes its totals when the STOP comes
+    logs = {name: team.child(name).log_path.read_text(errors="replace") for name in ("world", "trust_server")}
     for proc in (forger, rogue):
         proc.wait(10)
     report, attack = rogue_report(outputs[0]), rogue_report(outputs[1])
