@@ -113,11 +113,15 @@ class TeamNode(Node):
         msg = Heartbeat(node=self.get_fully_qualified_name(), run=run, step=step, state=state,
                         contract_version=AGENT_CONTRACT_VERSION)
         msg.header.stamp = self.heartbeat_stamp()
+        self.sign_heartbeat(msg)
         self._heartbeat.publish(msg)
 
     def heartbeat_stamp(self) -> Time:
         """The node's time: sim time for nodes on /clock (override for those not)."""
         return self.get_clock().now().to_msg()
+
+    def sign_heartbeat(self, msg: Heartbeat) -> None:
+        """Agents sign their READY (mhmr_common.agent_auth); other nodes do not."""
 
     @staticmethod
     def matched(requirements: Iterable[tuple[object, int]]) -> bool:
