@@ -6,9 +6,11 @@
     builtin transports (which would bind every interface) are off. No shared memory:
     with 100 processes starting at once its port files, guarded by a 2 s lock, were
     left half made (RTPS_TRANSPORT_SHM "open_and_lock_file failed") and whole parts of
-    the team never saw each other, while the same team over loopback UDP was ready in
-    seconds. Loopback UDP also cost no more CPU per step on a 10H-10R team (measured
-    side by side: 40 vs 42-50 ms of the team's CPU per step), see bench/README.md.
+    the team never saw each other (87 of 102 nodes matched in 120 s), while the same
+    team over loopback UDP was ready 5.6 s after the world started. Its cost per step
+    is not settled on this shared 2-core machine: the team's CPU per 10H-10R step was
+    40 (UDP) vs 42 ms (SHM) in one pair of runs, 68 vs 50 ms in a pair under heavy load
+    (bench/README.md, 2026-12-16).
   - Discovery by unicast to 127.0.0.1 as the initial peer. maxInitialPeersRange is
     raised from its default (4) so that participant ids 0..119 on this host are
     probed: teams of 100+ agent processes on one domain are discovered in seconds.
