@@ -178,10 +178,11 @@ class Team:
         the 121st process would never be discovered and the team never gets READY."""
         if self.discovery != "host" or (count := self.participants()) <= MAX_PARTICIPANTS_PER_DOMAIN:
             return
-        agents = sum(map(len, self.agent_groups()))
+        groups = self.agent_groups()
+        agents = sum(map(len, groups))
         fit = -(-agents // (MAX_PARTICIPANTS_PER_DOMAIN - 3 - len(self.extra_children)))
         raise ConfigError(
-            f"team: {agents} agent processes make {count} DDS participants, more than the "
+            f"team: {agents} agents in {len(groups)} agent processes make {count} DDS participants, more than the "
             f"{MAX_PARTICIPANTS_PER_DOMAIN} per domain that host-only discovery reaches; use --layout single "
             f"(every agent in one process) or --agents-per-process {max(2, fit)} or more")
 
