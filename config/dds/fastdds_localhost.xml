@@ -7,9 +7,9 @@
     with 100 processes starting at once its port files, guarded by a 2 s lock, were
     left half made (RTPS_TRANSPORT_SHM "open_and_lock_file failed") and whole parts of
     the team never saw each other (87 of 102 nodes matched in 120 s), while the same
-    team over loopback UDP was ready 5.6 s after the world started. Its cost per step
-    is not settled on this shared 2-core machine: the team's CPU per 10H-10R step was
-    40 (UDP) vs 42 ms (SHM) in one pair of runs, 68 vs 50 ms in a pair under heavy load
+    team over loopback UDP was ready 5.6 s after the world started. Per step it costs
+    nothing measurable: 10H-10R, process layout, side by side on a quiet machine, the
+    real team ran 48.3 (UDP) vs 43.6 steps/s (SHM), its interface floor 77.6 vs 77.2
     (bench/README.md, 2026-12-16).
   - Discovery by unicast to 127.0.0.1 as the initial peer. maxInitialPeersRange is
     raised from its default (4) so that participant ids 0..119 on this host are
