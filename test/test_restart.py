@@ -160,15 +160,21 @@ def test_killed_node_is_restarted_and_the_episode_is_unchanged(target, tmp_path,
         raise AssertionError(f"{exc} ({target} killed at trust step {killed_at}, aiming at step {kill_at})") from None
 
 
-class CrashingAllocator(Team):
-    """A team whose allocator process dies as soon as it starts."""
+class CrashingTeam(Team):
+    """A team whose process named ``crashing`` dies as soon as it starts."""
+
+    crashing = ""
 
     def plan(self):
         children = super().plan()
         for child in children:
-            if child.name == "allocator":
+            if child.name == self.crashing:
                 child.argv = [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGKILL)"]
         return children
+
+
+class CrashingAllocator(CrashingTeam):
+    crashing = "allocator"
 
 
 @pytest.mark.timeout(180)

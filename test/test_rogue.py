@@ -37,20 +37,25 @@ RATE_HZ = 15.0          # each step stays open a while; 200 steps: the rogues ac
 MAX_STEPS = 200         # even when a loaded machine starts them late
 EPISODE_TIMEOUT_S = 240.0
 
-FORGER = r'''
+#: what both rogue scripts start with: rclpy up, the team's step and latched QoS, ROUNDS
+ROGUE_PREAMBLE = r'''
 import json, os, sys, time
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
 from rclpy.duration import Duration
-from mhmr_interfaces.msg import EpisodeMetrics, TaskOutcome, TaskOutcomes
 
 ROUNDS = int(sys.argv[1])
 rclpy.init()
-node = rclpy.create_node("innocent_looking_node")
 step_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+'''
+
+FORGER = ROGUE_PREAMBLE + r'''
+from mhmr_interfaces.msg import EpisodeMetrics, TaskOutcome, TaskOutcomes
+
+node = rclpy.create_node("innocent_looking_node")
 genuine = []
 done = []
 # the node hears its own forgeries too (frame "forged"): keep only the world's messages
@@ -90,21 +95,11 @@ rclpy.try_shutdown()
 '''
 
 
-ACTION_ROGUE = r'''
-import json, os, sys, time
-import rclpy
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
-from rclpy.duration import Duration
+ACTION_ROGUE = ROGUE_PREAMBLE + r'''
 from mhmr_interfaces.msg import AgentAction, EpisodeMetrics, Heartbeat, WorldState
 from mhmr_interfaces.srv import ShouldAttemptTask
 
-ROUNDS = int(sys.argv[1])
-rclpy.init()
 node = rclpy.create_node("another_innocent_node")
-step_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 genuine, states, done, replies = [], [], [], []
 # uav_1's own actions (the rogue hears its forgeries too: frame "forged")
 node.create_subscription(AgentAction, "/uav_1/action",

@@ -19,7 +19,6 @@ from __future__ import annotations
 import os
 import signal
 import sqlite3
-import sys
 import time
 
 import pytest
@@ -27,7 +26,7 @@ import pytest
 from mhmr_bringup.orchestrator import Team, TeamError
 from mhmr_common.config import load_config
 from mhmr_lab.episode import Episode, run_episode
-from test_restart import WORLD_PARAMS
+from test_restart import WORLD_PARAMS, CrashingTeam
 from test_ros_parity import assert_identical
 
 SEED = 11
@@ -129,15 +128,8 @@ def test_world_killed_mid_task_later_and_between_runs_gives_the_batch_metrics(la
         assert_identical(row, want)
 
 
-class CrashingWorld(Team):
-    """A team whose world process dies as soon as it starts."""
-
-    def plan(self):
-        children = super().plan()
-        for child in children:
-            if child.name == "world":
-                child.argv = [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGKILL)"]
-        return children
+class CrashingWorld(CrashingTeam):
+    crashing = "world"
 
 
 @pytest.mark.timeout(180)
