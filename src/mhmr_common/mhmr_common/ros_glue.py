@@ -146,8 +146,9 @@ class TeamNode(Node):
 
     #: readiness polls every READY_POLL_FIRST_S at first, each wait 1.25x longer, at most
     #: READY_POLL_MAX_S: a small team is READY within ~0.1 s, while 100 waiting agent
-    #: processes polling 20 times a second each took the CPU discovery needed (measured:
-    #: ~2% of a core per agent process, the world never saw its team)
+    #: processes polling 20 times a second each take CPU that start-up and discovery need
+    #: (measured: ~1.9% of a core in a waiting agent's main thread; 0.33% per process in
+    #: all with the back-off)
     READY_POLL_FIRST_S, READY_POLL_GROWTH, READY_POLL_MAX_S = 0.05, 1.25, 0.5
 
     def readiness_timer(self, announce: Callable[[], None]) -> None:
