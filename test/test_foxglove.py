@@ -90,26 +90,32 @@ def test_child_spec_is_not_waited_for():
 
 
 async def _collect(url: str, want_topics: set[str], timeout_s: float) -> tuple[dict, dict[str, bytes]]:
-    async with websockets.connect(url, subprotocols=SUBPROTOCOLS, open_timeout=timeout_s) as ws:
-        assert ws.subprotocol in SUBPROTOCOLS
-        channels: dict[str, dict] = {}
-        info = None
-        while not want_topics <= set(channels):
-            message = json.loads(await asyncio.wait_for(ws.recv(), timeout_s))
-            if message["op"] == "serverInfo":
-                info = message
-            elif message["op"] == "advertise":
-                channels.update({c["topic"]: c for c in message["channels"]})
-        by_sub = {i: topic for i, topic in enumerate(sorted(want_topics))}
-        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": i, "channelId": channels[topic]["id"]} for i, topic in by_sub.items()]}))
-        received: dict[str, bytes] = {}
-        while len(received) < len(by_sub):
-            data = await asyncio.wait_for(ws.recv(), timeout_s)
-            if isinstance(data, bytes) and data[0] == 0x01:  # message data: op, sub id, log time, payload
-                (sub_id,) = struct.unpack_from("<I", data, 1)
-                received.setdefault(by_sub[sub_id], data[13:])
-        return {"info": info, "channels": channels}, received
+    """Subscribes to ``want_topics``; fails naming the channels still missing after ``timeout_s``."""
+    channels: dict[str, dict] = {}
+    received: dict[str, bytes] = {}
+    try:
+        async with asyncio.timeout(timeout_s), \
+                websockets.connect(url, subprotocols=SUBPROTOCOLS, open_timeout=timeout_s) as ws:
+            assert ws.subprotocol in SUBPROTOCOLS
+            info = None
+            while not want_topics <= set(channels):
+                message = json.loads(await ws.recv())
+                if message["op"] == "serverInfo":
+                    info = message
+                elif message["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in message["channels"]})
+            by_sub = {i: topic for i, topic in enumerate(sorted(want_topics))}
+            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": i, "channelId": channels[topic]["id"]} for i, topic in by_sub.items()]}))
+            while len(received) < len(by_sub):
+                data = await ws.recv()
+                if isinstance(data, bytes) and data[0] == 0x01:  # message data: op, sub id, log time, payload
+                    (sub_id,) = struct.unpack_from("<I", data, 1)
+                    received.setdefault(by_sub[sub_id], data[13:])
+    except TimeoutError:
+        pytest.fail(f"after {timeout_s} s: no channel for {sorted(want_topics - set(channels))}, "
+                    f"no message on {sorted(want_topics - set(received))}")
+    return {"info": info, "channels": channels}, received
 
 
 @pytest.mark.timeout(120)
@@ -152,6 +158,11 @@ def test_a_client_receives_scene_and_trust(ros_env, spawn, line_waiter):
     assert decoded["/tf"].transforms[0].child_frame_id == "uav_1"
     assert decoded["/world/poi_markers"].markers[0].action == 3  # DELETEALL, then the POI
     assert decoded["/world/poi_markers"].markers[1].ns == "pois"
+
+    # a client that connects after the latched messages went out still gets them, once each
+    latched = {"/map", "/world/poi_markers", "/episode/metrics"}
+    _, late = asyncio.run(_collect(f"ws://{HOST}:{port}", latched, 10.0))
+    assert {topic: late[topic] for topic in latched} == {topic: received[topic] for topic in latched}
 
     # bound to this host only
     listening = [c.laddr for c in psutil.Process(view.pid).net_connections(kind="tcp")

@@ -21,10 +21,17 @@ Channels it serves:
 
 It is not part of the lockstep: the world never waits for it, and a slow or
 absent Foxglove client changes nothing in the run.
+
+``/map``, ``/world/poi_markers`` and ``/episode/metrics`` come from latched
+(transient-local) topics, which the world publishes once per episode. The
+Foxglove server keeps no history, so a client that subscribes to one of them
+is sent its last message again (clients already subscribed see that message
+twice): a viewer opened mid-run gets the map, as a late ROS subscriber would.
 """
 from __future__ import annotations
 
 import argparse
+import queue
 import sys
 
 from mhmr_common import names
@@ -78,6 +85,7 @@ def _make_node_class():
     import foxglove
     from foxglove import messages as fm
     from foxglove.channels import SceneUpdateChannel
+    from foxglove.websocket import ServerListener
     from mhmr_interfaces.msg import EpisodeMetrics, TrustState, WorldState
     from rclpy.node import Node
 
@@ -89,6 +97,19 @@ def _make_node_class():
     def pose(x, y, z):
         return fm.Pose(position=fm.Vector3(x=x, y=y, z=z), orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
 
+    class LatchedReplay(ServerListener):
+        """Hands the ids of newly subscribed channels to the node's thread.
+
+        The SDK calls this from its server thread; the replay itself runs in
+        the executor, which also writes the messages it replays.
+        """
+
+        def __init__(self):
+            self.subscribed: queue.SimpleQueue[int] = queue.SimpleQueue()
+
+        def on_subscribe(self, client, channel) -> None:
+            self.subscribed.put(channel.id)
+
     class FoxgloveViewNode(Node):
         """Translates the team's topics into Foxglove scene and JSON channels."""
 
@@ -96,11 +117,14 @@ def _make_node_class():
             super().__init__(VIEW_NODE)
             self.declare_parameter("config_file", "")  # passed to every child; the view needs no config
             self.map_size_m = map_size_m
-            self.server = foxglove.start_server(name="mhmr", host=HOST, port=port)
+            self.replay = LatchedReplay()
+            self.server = foxglove.start_server(name="mhmr", host=HOST, port=port, server_listener=self.replay)
+            #: channel id -> (channel, its last message), for the channels fed by latched topics
+            self.latched: dict[int, tuple[object, object]] = {}
             self.scene = SceneUpdateChannel("/scene")
             self.trust_channel = foxglove.Channel("/trust", message_encoding="json")
             self.summary_channel = foxglove.Channel("/world/summary", message_encoding="json")
-            self.metrics_channel = foxglove.Channel("/episode/metrics", message_encoding="json")
+            self.log_metrics = self._latching(foxglove.Channel("/episode/metrics", message_encoding="json"))
             self.trust: dict[str, float] = {}
             self.create_subscription(WorldState, names.WORLD_STATE, self._on_state, STEP_QOS)
             self.create_subscription(WorldState, names.WORLD_POIS, self._on_state, LATCHED_QOS)
@@ -113,10 +137,28 @@ def _make_node_class():
                 channel = foxglove.Channel(topic, message_encoding="cdr", schema=foxglove.Schema(
                     name=type_name, encoding="ros2msg", data=schema_text(type_name).encode()))
                 self.forwarded.append(channel)
-                self.create_subscription(import_type(type_name), topic, channel.log,
+                callback = self._latching(channel) if latched else channel.log
+                self.create_subscription(import_type(type_name), topic, callback,
                                          LATCHED_QOS if latched else STEP_QOS, raw=True)
+            self.create_timer(0.1, self._replay_latched)
             # the one line a test or a user waits for
             print(f"foxglove view: ws://{HOST}:{self.server.port}", flush=True)
+
+        def _latching(self, channel):
+            def log(message) -> None:
+                self.latched[channel.id()] = (channel, message)
+                channel.log(message)
+            return log
+
+        def _replay_latched(self) -> None:
+            while True:
+                try:
+                    channel_id = self.replay.subscribed.get_nowait()
+                except queue.Empty:
+                    return
+                if channel_id in self.latched:
+                    channel, message = self.latched[channel_id]
+                    channel.log(message)
 
         def _on_trust(self, msg) -> None:
             self.trust = {e.agent_id: float(e.trust) for e in msg.estimates}
@@ -130,7 +172,7 @@ def _make_node_class():
                 if name != "header":
                     value = getattr(msg, name)
                     row[name] = None if isinstance(value, float) and value != value else value  # NaN -> null
-            self.metrics_channel.log(row)
+            self.log_metrics(row)
 
         def _on_state(self, msg) -> None:
             state = _state_dict(msg)
