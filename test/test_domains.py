@@ -114,5 +114,7 @@ def test_profile_keeps_traffic_on_loopback():
     assert {e.text for e in root.iterfind(".//f:transport_descriptor/f:type", ns)} == {"UDPv4"}
     # every id that is probed can also be taken (Fast DDS's default stops at 100)
     assert int(root.find(".//f:mutation_tries", ns).text) >= int(root.find(".//f:maxInitialPeersRange", ns).text)
+    subnet = ET.parse(REPO / "config" / "dds" / "fastdds_subnet.xml").getroot()
+    assert int(subnet.find(".//f:builtin/f:mutation_tries", ns).text) == 120
     for tag in ("initialPeersList", "metatrafficUnicastLocatorList"):
         assert [e.text for e in root.iterfind(f".//f:{tag}//f:address", ns)] == ["127.0.0.1"]

@@ -21,8 +21,11 @@
     depends on the domain), not initial peers. Multicast finds every participant on
     the subnet without anyone knowing the hosts' addresses in advance, so the same
     file serves every host and a robot joins by being on the subnet with the same
-    domain id; it also needs no probing of participant ids (the 120 limit of the
-    host profile does not apply). Initial peers would mean a per-deployment list of
+    domain id; it also needs no probing of participant ids. Each participant still
+    binds a unicast discovery port of its own (7410 + 250 * ROS_DOMAIN_ID + 2 * id),
+    trying the next id while the port is taken: mutation_tries 120, as in the host
+    profile, lets up to 120 processes of a domain share one host (Fast DDS's default
+    of 100 leaves the 101st without a port, so nobody discovers it). Initial peers would mean a per-deployment list of
     addresses: that is what ros_environment(hosts="a,b") / ROS_STATIC_PEERS already
     offer, for networks that drop multicast (many Wi-Fi and cloud networks do).
   - TTL 1: multicast datagrams are not forwarded past the first router, so discovery
@@ -42,6 +45,9 @@
 
     <participant profile_name="mhmr_subnet_participant" is_default_profile="true">
       <rtps>
+        <builtin>
+          <mutation_tries>120</mutation_tries>
+        </builtin>
         <useBuiltinTransports>false</useBuiltinTransports>
         <userTransports>
           <transport_id>mhmr_udp_subnet</transport_id>
