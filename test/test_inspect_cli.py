@@ -68,10 +68,34 @@ def test_call_should_attempt_task(team):
     assert call.returncode == 0, call.stderr
     reply = yaml.safe_load(call.stdout)
     assert set(reply) == {"attempt", "trust", "threshold", "reason", "better_agent", "errors"}
-    assert reply["attempt"] is False and reply["reason"]  # step 0 is stale by now: refused, with the reason
+    # unsigned (mhmr call signs nothing by default): in uav_1's name only with uav_1's key
+    assert reply["attempt"] is False and reply["reason"] == "unauthenticated", reply
     bad = mhmr(team, "call", "/trust_server/should_attempt_task", "{agent: uav_1}")
     assert bad.returncode == 2 and "unknown field 'agent'" in bad.stderr and "agent_id" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.timeout(200)
+def test_call_signed_with_the_agents_key(team):
+    key = str(team.agent_key_files["uav_1"])
+    call = mhmr(team, "call", "/trust_server/should_attempt_task", "{agent_id: uav_1, poi_id: 3}", "--key", key)
+    assert call.returncode == 0, call.stderr
+    reply = yaml.safe_load(call.stdout)
+    # authenticated: answered on the merits (at 20 steps/s the step may have moved on: stale_step)
+    assert reply["reason"] and reply["reason"] != "unauthenticated", reply
+    # step 0 of run 0 is long gone: signed, then refused as stale, not as unauthenticated
+    stale = mhmr(team, "call", "/trust_server/should_attempt_task", "{agent_id: uav_1, poi_id: 3, step: 0, run: 0}",
+                 "--key", key)
+    assert yaml.safe_load(stale.stdout)["reason"] == "stale_step", stale.stdout
+    # another agent's key signs nothing for uav_1
+    forged = mhmr(team, "call", "/trust_server/should_attempt_task", "{agent_id: uav_1, poi_id: 3}",
+                  "--key", str(team.agent_key_files["human_1"]))
+    assert yaml.safe_load(forged.stdout)["reason"] == "unauthenticated", forged.stdout
+    for args, words in (((key, "{agent_id: uav_1, poi_id: 3, sequence: 5}"), ("sequence", "--key")),
+                        (("/no/such.key", "{agent_id: uav_1, poi_id: 3}"), ("--key", "/no/such.key"))):
+        bad = mhmr(team, "call", "/trust_server/should_attempt_task", args[1], "--key", args[0])
+        assert bad.returncode == 2 and all(w in bad.stderr for w in words), bad.stderr
+        assert len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
 
 
 @pytest.mark.timeout(120)

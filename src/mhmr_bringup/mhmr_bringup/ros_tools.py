@@ -216,6 +216,55 @@ def fill(msg: Any, values: Any, where: str) -> None:
             raise ConfigError(f"{where}: field {key} must be {fields[key]} (got {value!r})") from None
 
 
+#: the request fields ``mhmr call --key`` fills and signs (ShouldAttemptTask)
+SIGNED_REQUEST_FIELDS = ("agent_id", "poi_id", "step", "run", "sequence", "signature")
+
+
+def _current_step(session: Session, timeout_s: float) -> tuple[int, int]:
+    """(run, step) of the newest /world/state: the step the trust server answers for."""
+    from mhmr_common import names
+    msg_type = import_type(_topic_type(session, names.WORLD_STATE))
+    latest: list[Any] = []
+    sub = session.node.create_subscription(msg_type, names.WORLD_STATE, latest.append,
+                                           _qos_for(session, names.WORLD_STATE))
+    end = time.monotonic() + timeout_s
+    while not latest and time.monotonic() < end:
+        session.spin(0.05)
+    session.node.destroy_subscription(sub)
+    if not latest:
+        raise ConfigError(f"--key: no {names.WORLD_STATE} within {timeout_s:g} s to take the step from "
+                          f"(give step and run in the request)")
+    return int(latest[-1].run), int(latest[-1].step)
+
+
+def _sign_request(request, values: dict, key_file: str, session: Session, timeout_s: float) -> None:
+    """Sign a should_attempt_task request as its agent_id, with that agent's key
+    (docs/agent_contract.md, "Keys and signatures"). Step and run not given are
+    the world's current ones, read just before the call."""
+    from mhmr_common import agent_auth
+    from mhmr_common.auth import read_key_file
+    fields = request.get_fields_and_field_types()
+    if not all(name in fields for name in SIGNED_REQUEST_FIELDS):
+        raise ConfigError("--key: only should_attempt_task requests are signed (this request has no "
+                          f"{', '.join(name for name in SIGNED_REQUEST_FIELDS if name not in fields)})")
+    for name in ("sequence", "signature"):
+        if name in values:
+            raise ConfigError(f"request: field {name} is set by --key; leave it out")
+    key = read_key_file(key_file, "--key")
+    if "step" not in values or "run" not in values:
+        run, step = _current_step(session, timeout_s)
+        if "run" not in values:
+            request.run = run
+        if "step" not in values:
+            request.step = step
+    try:
+        request.sequence, signature = agent_auth.AgentSigner(key).request(
+            request.run, request.step, request.agent_id, request.poi_id)
+    except ValueError as exc:
+        raise ConfigError(f"request: {exc}") from None
+    request.signature = list(signature)
+
+
 def cmd_call(args) -> int:
     try:
         values = yaml.safe_load(args.values) if args.values else {}
@@ -235,6 +284,8 @@ def cmd_call(args) -> int:
         client = s.node.create_client(srv_type, args.service)
         if not client.wait_for_service(timeout_sec=args.timeout):
             raise ConfigError(f"service {args.service} did not answer within {args.timeout:g} s")
+        if args.key:
+            _sign_request(request, values or {}, args.key, s, args.timeout)
         future = client.call_async(request)
         end = time.monotonic() + args.timeout
         while not future.done() and time.monotonic() < end:
@@ -273,6 +324,9 @@ def add_parsers(sub) -> None:
     call.add_argument("service")
     call.add_argument("values", nargs="?", default="", help="request as YAML, e.g. '{agent_id: uav_1, poi_id: 3}'")
     call.add_argument("--timeout", type=positive_float("--timeout"), default=10.0)
+    call.add_argument("--key", metavar="FILE", default="",
+                      help="sign a should_attempt_task request as its agent_id with this key "
+                           "(<run dir>/keys/<agent>.key); step and run default to the world's current ones")
 
 
 def _env_domain() -> int | None:
