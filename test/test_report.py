@@ -130,7 +130,7 @@ def test_chromium_screenshot_is_not_blank(report, tmp_path):
     image = Image.open(shot).convert("L")
     low, high = image.getextrema()
     assert high - low > 100, "the screenshot is blank"
-    colours = len(set(image.resize((320, 600)).getdata()))
+    colours = len(image.resize((320, 600)).getcolors(maxcolors=256))  # "L": at most 256 grey levels
     assert colours > 20, f"only {colours} grey levels: nothing rendered"
 
 
