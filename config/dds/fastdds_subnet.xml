@@ -25,9 +25,10 @@
     binds a unicast discovery port of its own (7410 + 250 * ROS_DOMAIN_ID + 2 * id),
     trying the next id while the port is taken: mutation_tries 120, as in the host
     profile, lets up to 120 processes of a domain share one host (Fast DDS's default
-    of 100 leaves the 101st without a port, so nobody discovers it). Initial peers would mean a per-deployment list of
-    addresses: that is what ros_environment(hosts="a,b") / ROS_STATIC_PEERS already
-    offer, for networks that drop multicast (many Wi-Fi and cloud networks do).
+    of 100 leaves the 101st without a port, so nobody discovers it). Initial peers
+    would mean a per-deployment list of addresses: that is what
+    ros_environment(hosts="a,b") / ROS_STATIC_PEERS already offer, for networks
+    that drop multicast (many Wi-Fi and cloud networks do).
   - TTL 1: multicast datagrams are not forwarded past the first router, so discovery
     stays on the subnet.
   - ROS_AUTOMATIC_DISCOVERY_RANGE stays unset (rmw's default leaves this profile in
