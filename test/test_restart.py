@@ -173,17 +173,20 @@ class CrashingTeam(Team):
         return children
 
 
-class CrashingAllocator(CrashingTeam):
-    crashing = "allocator"
+def failed_run(crashing: str, tmp_path, **team_options) -> tuple[CrashingTeam, str]:
+    """Run a team whose ``crashing`` process dies at every start until the run
+    fails: (the team, the TeamError's message)."""
+    team_class = type(f"Crashing_{crashing}", (CrashingTeam,), {"crashing": crashing})
+    team = team_class(load_config(TEAM, MODEL), SEED, 0, 1, run_dir=tmp_path / "run", **team_options)
+    with team:
+        with pytest.raises(TeamError) as failure:
+            team.wait(timeout_s=120.0)
+    return team, str(failure.value)
 
 
 @pytest.mark.timeout(180)
 def test_restarts_stop_after_max_respawns(tmp_path, capfd):
-    team = CrashingAllocator(load_config(TEAM, MODEL), SEED, 0, 1, run_dir=tmp_path / "run", max_respawns=2)
-    with team:
-        with pytest.raises(TeamError) as failure:
-            team.wait(timeout_s=120.0)
-    message = str(failure.value)
+    team, message = failed_run("allocator", tmp_path, max_respawns=2)
     log_path = team.child("allocator").log_path
     assert message == f"allocator exited with signal SIGKILL after 2 restarts (max_respawns 2); log: {log_path}"
     assert team.respawns == {"allocator": 2}
@@ -198,12 +201,9 @@ def test_restarts_stop_after_max_respawns(tmp_path, capfd):
 
 @pytest.mark.timeout(180)
 def test_without_respawn_the_first_death_fails_the_run(tmp_path, capfd):
-    team = CrashingAllocator(load_config(TEAM, MODEL), SEED, 0, 1, run_dir=tmp_path / "run", respawn=False)
-    with team:
-        with pytest.raises(TeamError) as failure:
-            team.wait(timeout_s=120.0)
+    team, message = failed_run("allocator", tmp_path, respawn=False)
     log_path = team.child("allocator").log_path
-    assert str(failure.value) == f"allocator exited with signal SIGKILL; log: {log_path}"
+    assert message == f"allocator exited with signal SIGKILL; log: {log_path}"
     assert team.respawns == {}
     assert "respawned" not in log_path.read_text()
     assert "restarted" not in capfd.readouterr().err

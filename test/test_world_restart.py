@@ -23,10 +23,10 @@ import time
 
 import pytest
 
-from mhmr_bringup.orchestrator import Team, TeamError
+from mhmr_bringup.orchestrator import Team
 from mhmr_common.config import load_config
 from mhmr_lab.episode import Episode, run_episode
-from test_restart import WORLD_PARAMS, CrashingTeam
+from test_restart import WORLD_PARAMS, failed_run
 from test_ros_parity import assert_identical
 
 SEED = 11
@@ -128,18 +128,11 @@ def test_world_killed_mid_task_later_and_between_runs_gives_the_batch_metrics(la
         assert_identical(row, want)
 
 
-class CrashingWorld(CrashingTeam):
-    crashing = "world"
-
-
 @pytest.mark.timeout(180)
 def test_a_world_that_dies_more_than_max_respawns_times_ends_the_run(tmp_path, capfd):
-    team = CrashingWorld(load_config(TEAM, MODEL), SEED, 0, 1, run_dir=tmp_path / "run", max_respawns=1)
-    with team:
-        with pytest.raises(TeamError) as failure:
-            team.wait(timeout_s=120.0)
+    team, message = failed_run("world", tmp_path, max_respawns=1)
     log_path = team.child("world").log_path
-    assert str(failure.value) == (f"world exited with signal SIGKILL before run 0 finished after 1 restarts "
+    assert message == (f"world exited with signal SIGKILL before run 0 finished after 1 restarts "
                                   f"(max_respawns 1); log: {log_path}")
     assert team.respawns == {"world": 1}
     assert "mhmr: world exited with signal SIGKILL; restarted (1 of 1)" in capfd.readouterr().err
