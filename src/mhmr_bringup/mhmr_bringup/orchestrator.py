@@ -140,6 +140,7 @@ class Team:
             raise ConfigError(f"--agents-per-process must be an integer >= 1 (got {self.agents_per_process!r})")
         self._check_participants()
         self._own_domain = self.domain is None
+        self._stopping = False  # set by stop(): from then on a dead child is not respawned
         self.domain = free_domain_id() if self.domain is None else self.domain
         self.run_dir = Path(self.run_dir) if self.run_dir else Path(tempfile.mkdtemp(prefix="mhmr-run-"))
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
@@ -349,7 +350,7 @@ class Team:
             raise _input_error(c, rows)       # it would refuse the same input again
         status = _exit_status(c.popen.returncode)
         used = self.respawns.get(c.name, 0)
-        if getattr(self, "_stopping", False):
+        if self._stopping:
             raise TeamError(f"{c.name} exited with {status}{when} while the team was being stopped", rows)
         if not (self.respawn and c.restartable) or used >= self.max_respawns:
             limit = f" after {used} restarts (max_respawns {self.max_respawns})" if used else ""

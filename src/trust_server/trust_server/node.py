@@ -321,7 +321,6 @@ class TrustServerNode(TeamNode):
         response.errors = decision_errors
         return response
 
-
     def _requests_summary(self) -> str:
         parts = ", ".join(f"{reason} {count}" for reason, count in sorted(self.requests_rejected.items()))
         return f"{sum(self.requests_rejected.values())} rejected ({parts})"
